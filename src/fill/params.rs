@@ -1,0 +1,223 @@
+//! Fill parameters (DESIGN §3): JSON, every field optional, unknown fields rejected.
+
+use serde::{Deserialize, Serialize};
+
+use crate::mesh::io::Format;
+
+/// What a fill produces.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Coarse fill plus relief synthesis (DESIGN §2).
+    #[default]
+    Relief,
+    /// The smooth Liepa fill alone (DESIGN §2.4).
+    Smooth,
+}
+
+/// Which boundary loops to fill.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum HoleSelection {
+    /// `"auto"`: every loop not classified as an outer boundary.
+    #[default]
+    Auto,
+    /// `{"near": [[x, y, z], …]}`: for each point, the loop nearest to it.
+    Near(Vec<[f64; 3]>),
+    /// `{"loops": [i, …]}`: loop indices as `meshmend holes` lists them.
+    Loops(Vec<usize>),
+    /// `{"max_boundary_edges": N}`: every non-outer loop with at most N boundary edges.
+    MaxBoundaryEdges(usize),
+}
+
+impl Serialize for HoleSelection {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        if let HoleSelection::Auto = self {
+            return s.serialize_str("auto");
+        }
+        let mut m = s.serialize_map(Some(1))?;
+        match self {
+            HoleSelection::Auto => unreachable!(),
+            HoleSelection::Near(p) => m.serialize_entry("near", p)?,
+            HoleSelection::Loops(l) => m.serialize_entry("loops", l)?,
+            HoleSelection::MaxBoundaryEdges(n) => m.serialize_entry("max_boundary_edges", n)?,
+        }
+        m.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for HoleSelection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        const EXPECTED: &str =
+            r#"expected "auto", {"near": [[x,y,z],…]}, {"loops": [i,…]} or {"max_boundary_edges": N}"#;
+        let v = serde_json::Value::deserialize(d)?;
+        match v {
+            serde_json::Value::String(s) if s == "auto" => Ok(HoleSelection::Auto),
+            serde_json::Value::Object(m) if m.len() == 1 => {
+                let (k, v) = m.into_iter().next().expect("one entry");
+                let field = |e: serde_json::Error| D::Error::custom(format!("holes.{k}: {e}"));
+                match k.as_str() {
+                    "near" => Ok(HoleSelection::Near(serde_json::from_value(v).map_err(field)?)),
+                    "loops" => Ok(HoleSelection::Loops(serde_json::from_value(v).map_err(field)?)),
+                    "max_boundary_edges" => {
+                        Ok(HoleSelection::MaxBoundaryEdges(serde_json::from_value(v).map_err(field)?))
+                    }
+                    _ => Err(D::Error::custom(format!("holes: unknown key `{k}`; {EXPECTED}"))),
+                }
+            }
+            other => Err(D::Error::custom(format!("holes: got {other}; {EXPECTED}"))),
+        }
+    }
+}
+
+/// Coarse smoothing of the working domain (DESIGN §2.3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Smoothing {
+    /// Curvature-flow iterations (thesis: 15). `0` picks them from the signature scale.
+    pub iterations: usize,
+    /// Step size λ of `P ← P + λ·L̂(P)`, in (0, 1].
+    pub lambda: f64,
+    /// Tangential relaxation iterations after smoothing and after reconstruction.
+    pub relax_iterations: usize,
+}
+
+impl Default for Smoothing {
+    fn default() -> Self {
+        Smoothing { iterations: 15, lambda: 0.5, relax_iterations: 5 }
+    }
+}
+
+/// Signature distance metric (DESIGN §2.7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Metric {
+    #[default]
+    Normal,
+    Curvature,
+    Mixed,
+}
+
+/// Relief signatures (DESIGN §2.7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Signature {
+    /// Window size n (odd, 3…31; thesis 11, 13 for near-regular patterns).
+    pub size: usize,
+    /// Nearest vertices interpolated per sample.
+    pub k: usize,
+    pub metric: Metric,
+    /// Weight w of the normal term in the mixed metric, in [0, 1].
+    pub weight: f64,
+}
+
+impl Default for Signature {
+    fn default() -> Self {
+        Signature { size: 11, k: 3, metric: Metric::Normal, weight: 0.5 }
+    }
+}
+
+/// Exemplar search strategy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Search {
+    /// k-coherence plus global candidates.
+    #[default]
+    Fast,
+    /// Brute force over every exemplar (the thesis' reference).
+    Exact,
+}
+
+/// Output file options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    /// Output format; `None` keeps the input's (or the output path's extension).
+    pub format: Option<Format>,
+    pub binary: bool,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output { format: None, binary: true }
+    }
+}
+
+/// Every fill parameter. Unknown fields are rejected.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FillParams {
+    pub mode: Mode,
+    pub holes: HoleSelection,
+    /// Geodesic radius of the exemplar ring around each hole; `None` grows it until the ring
+    /// has 4–5× the hole's area (DESIGN §2.2).
+    pub offset_radius: Option<f64>,
+    pub smoothing: Smoothing,
+    pub signature: Signature,
+    pub search: Search,
+    pub output: Output,
+}
+
+/// A parameter value outside its documented range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid parameter `{field}`: {reason}")]
+pub struct ParamError {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+impl FillParams {
+    /// Parses JSON parameters: unknown fields and wrong types are errors naming the field.
+    pub fn from_json(text: &str) -> Result<FillParams, ParamError> {
+        let p: FillParams = serde_json::from_str(text)
+            .map_err(|e| ParamError { field: "params", reason: e.to_string() })?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Checks value ranges.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let bad = |field, reason: String| Err(ParamError { field, reason });
+        if let Some(r) = self.offset_radius {
+            if !(r.is_finite() && r > 0.0) {
+                return bad("offset_radius", format!("must be a positive finite number, got {r}"));
+            }
+        }
+        let s = &self.smoothing;
+        if s.iterations > 1000 {
+            return bad("smoothing.iterations", format!("must be at most 1000, got {}", s.iterations));
+        }
+        if !(s.lambda > 0.0 && s.lambda <= 1.0) {
+            return bad("smoothing.lambda", format!("must be in (0, 1], got {}", s.lambda));
+        }
+        if s.relax_iterations > 100 {
+            return bad("smoothing.relax_iterations", format!("must be at most 100, got {}", s.relax_iterations));
+        }
+        let g = &self.signature;
+        if g.size % 2 == 0 || !(3..=31).contains(&g.size) {
+            return bad("signature.size", format!("must be odd and in 3..=31, got {}", g.size));
+        }
+        if !(1..=16).contains(&g.k) {
+            return bad("signature.k", format!("must be in 1..=16, got {}", g.k));
+        }
+        if !(0.0..=1.0).contains(&g.weight) {
+            return bad("signature.weight", format!("must be in [0, 1], got {}", g.weight));
+        }
+        match &self.holes {
+            HoleSelection::Near(near) => {
+                if near.is_empty() {
+                    return bad("holes.near", "needs at least one point".into());
+                }
+                if near.iter().flatten().any(|c| !c.is_finite()) {
+                    return bad("holes.near", "points must have finite coordinates".into());
+                }
+            }
+            HoleSelection::Loops(loops) if loops.is_empty() => {
+                return bad("holes.loops", "needs at least one loop index".into());
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}

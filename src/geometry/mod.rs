@@ -1,0 +1,1 @@
+//! Geometry operators, sparse solvers and parameterization over [`crate::mesh`] data.

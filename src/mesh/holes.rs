@@ -1,0 +1,84 @@
+//! Boundary loops and their classification into holes and outer boundaries (DESIGN §2.1).
+
+use super::topology::{NONE, Topology};
+use super::{Mesh, Vec3};
+
+/// A loop that bounds an open scan is *outer* (never filled) when the area of a fan fill of
+/// it exceeds this fraction of the mesh's own area (DESIGN §2.1).
+pub const DEFAULT_OUTER_AREA_FRACTION: f64 = 0.3;
+
+/// One closed loop of boundary edges.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BoundaryLoop {
+    /// Vertices in loop order; the surface lies to the left of the walk `v[i] → v[i+1]`.
+    #[serde(skip)]
+    pub vertices: Vec<u32>,
+    /// The boundary half-edges, `half_edges[i]` from `vertices[i]` to `vertices[i+1]`.
+    #[serde(skip)]
+    pub half_edges: Vec<u32>,
+    pub boundary_edges: usize,
+    pub perimeter: f64,
+    /// Area of a fan from the centroid: a cheap stand-in for the hole's area.
+    pub area: f64,
+    pub centroid: [f64; 3],
+    /// Classified as the outer boundary of an open surface (not a hole).
+    pub outer: bool,
+}
+
+/// Every boundary loop of `topo`, in a deterministic order (by smallest half-edge index).
+pub fn boundary_loops(mesh: &Mesh, topo: &Topology) -> Vec<BoundaryLoop> {
+    let mut seen = vec![false; topo.half_edge_count()];
+    let mut loops = Vec::new();
+    for h0 in 0..topo.half_edge_count() as u32 {
+        if seen[h0 as usize] || !topo.is_boundary_he(h0) {
+            continue;
+        }
+        let mut vertices = Vec::new();
+        let mut half_edges = Vec::new();
+        let mut h = h0;
+        loop {
+            seen[h as usize] = true;
+            vertices.push(topo.from(h));
+            half_edges.push(h);
+            h = topo.next_boundary(h);
+            if h == h0 || h == NONE || seen[h as usize] {
+                break;
+            }
+        }
+        loops.push(describe_loop(mesh, vertices, half_edges));
+    }
+    loops
+}
+
+fn describe_loop(mesh: &Mesh, vertices: Vec<u32>, half_edges: Vec<u32>) -> BoundaryLoop {
+    let pts: Vec<Vec3> = vertices.iter().map(|&v| mesh.positions[v as usize]).collect();
+    let n = pts.len();
+    let centroid = pts.iter().fold(Vec3::zeros(), |a, p| a + p) / n as f64;
+    let mut perimeter = 0.0;
+    let mut area = 0.0;
+    for i in 0..n {
+        let (a, b) = (pts[i], pts[(i + 1) % n]);
+        perimeter += (b - a).norm();
+        area += 0.5 * (a - centroid).cross(&(b - centroid)).norm();
+    }
+    BoundaryLoop {
+        boundary_edges: n,
+        vertices,
+        half_edges,
+        perimeter,
+        area,
+        centroid: [centroid.x, centroid.y, centroid.z],
+        outer: false,
+    }
+}
+
+/// Marks loops whose fan area exceeds `fraction` of the mesh area as outer boundaries.
+/// Returns how many were marked.
+pub fn classify_outer(loops: &mut [BoundaryLoop], mesh_area: f64, fraction: f64) -> usize {
+    let mut count = 0;
+    for l in loops.iter_mut() {
+        l.outer = l.area > fraction * mesh_area;
+        count += l.outer as usize;
+    }
+    count
+}
