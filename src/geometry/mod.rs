@@ -1,1 +1,20 @@
 //! Geometry operators, sparse solvers and parameterization over [`crate::mesh`] data.
+//!
+//! Plain functions over plain data (`positions: &[Vec3]` plus a [`crate::mesh::topology::Topology`],
+//! typically of a local sub-mesh the caller built):
+//!
+//! - [`laplacian`]: cotangent weights, vertex areas, Laplacian coordinates, the Dirichlet system
+//!   of the inverse Laplacian (DESIGN §2.5, §2.8);
+//! - [`sparse`]: sparse Cholesky / LU wrappers over faer;
+//! - [`frames`]: vertex normals, tangent frames (B, N, T), parameterization Jacobians (§2.6, §2.7).
+
+pub mod frames;
+pub mod laplacian;
+pub mod sparse;
+
+pub use laplacian::{
+    COT_MAX, DirichletSystem, cotan_dirichlet_system, cotan_matrix_lower, cotan_weights,
+    laplacian_coordinates, laplacian_coordinates_guarded, uniform_laplacian_coordinates,
+    vertex_areas,
+};
+pub use sparse::{LuSolver, SolveError, SpdSolver, lu_solve};

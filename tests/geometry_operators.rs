@@ -1,0 +1,426 @@
+//! Analytic tests for `meshmend::geometry` (DESIGN §2.5–§2.8): cotan Laplacian, sparse solvers,
+//! mean-value parameterization, tangent frames, geodesic distances. Meshes are generated here.
+
+use std::f64::consts::PI;
+
+use meshmend::geometry::laplacian::{
+    cotan_dirichlet_system, cotan_weights, laplacian_coordinates, uniform_laplacian_coordinates,
+    vertex_areas,
+};
+use meshmend::geometry::sparse::{SolveError, SpdSolver, lu_solve};
+use meshmend::mesh::topology::Topology;
+use meshmend::mesh::Vec3;
+
+// ---------------------------------------------------------------------------------------------
+// Mesh generators
+// ---------------------------------------------------------------------------------------------
+
+struct TestMesh {
+    positions: Vec<Vec3>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl TestMesh {
+    fn topo(&self) -> Topology {
+        Topology::build(self.positions.len(), &self.faces).expect("generated mesh is manifold")
+    }
+}
+
+/// Deterministic pseudo-random numbers in [-1, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
+
+/// Plane grid of `nx × ny` cells over `[0, sx] × [0, sy]` in z = 0, faces CCW seen from +z;
+/// interior vertices jittered by up to `jitter` cell sizes; diagonals alternate when `alt`.
+fn grid(nx: usize, ny: usize, sx: f64, sy: f64, jitter: f64, alt: bool) -> TestMesh {
+    let mut rng = Lcg(12345);
+    let (hx, hy) = (sx / nx as f64, sy / ny as f64);
+    let mut positions = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let (mut x, mut y) = (i as f64 * hx, j as f64 * hy);
+            if i > 0 && i < nx && j > 0 && j < ny {
+                x += jitter * hx * rng.next();
+                y += jitter * hy * rng.next();
+            }
+            positions.push(Vec3::new(x, y, 0.0));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    let mut faces = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            if alt && (i + j) % 2 == 1 {
+                faces.push([a, b, d]);
+                faces.push([b, c, d]);
+            } else {
+                faces.push([a, b, c]);
+                faces.push([a, c, d]);
+            }
+        }
+    }
+    TestMesh { positions, faces }
+}
+
+/// Icosphere of radius `r` with `subdiv` midpoint subdivisions, faces CCW seen from outside.
+fn icosphere(subdiv: usize, r: f64) -> TestMesh {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let mut p: Vec<Vec3> = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ]
+    .iter()
+    .map(|v| Vec3::new(v[0], v[1], v[2]).normalize())
+    .collect();
+    let mut faces: Vec<[u32; 3]> = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    for _ in 0..subdiv {
+        let mut cache = std::collections::HashMap::new();
+        let mut mid = |a: u32, b: u32, p: &mut Vec<Vec3>| -> u32 {
+            *cache.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                p.push(((p[a as usize] + p[b as usize]) * 0.5).normalize());
+                (p.len() - 1) as u32
+            })
+        };
+        let mut nf = Vec::with_capacity(faces.len() * 4);
+        for [a, b, c] in faces {
+            let ab = mid(a, b, &mut p);
+            let bc = mid(b, c, &mut p);
+            let ca = mid(c, a, &mut p);
+            nf.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+        }
+        faces = nf;
+    }
+    TestMesh { positions: p.into_iter().map(|v| v * r).collect(), faces }
+}
+
+/// Keeps the faces whose three vertices satisfy `keep`, reindexing vertices.
+fn submesh(m: &TestMesh, keep: impl Fn(&Vec3) -> bool) -> TestMesh {
+    let mut map = vec![u32::MAX; m.positions.len()];
+    let mut positions = Vec::new();
+    let mut faces = Vec::new();
+    for f in &m.faces {
+        if f.iter().all(|&v| keep(&m.positions[v as usize])) {
+            faces.push(f.map(|v| {
+                if map[v as usize] == u32::MAX {
+                    map[v as usize] = positions.len() as u32;
+                    positions.push(m.positions[v as usize]);
+                }
+                map[v as usize]
+            }));
+        }
+    }
+    TestMesh { positions, faces }
+}
+
+/// Disk of radius `r` in z = 0: centre plus `rings` rings, ring k with 6k vertices, zipped
+/// together by angle; faces CCW seen from +z. Vertex 0 is the centre; the last ring is the
+/// boundary.
+fn disk(rings: usize, r: f64) -> TestMesh {
+    let mut positions = vec![Vec3::zeros()];
+    let mut starts = vec![0usize];
+    for k in 1..=rings {
+        starts.push(positions.len());
+        let n = 6 * k;
+        for i in 0..n {
+            let a = 2.0 * PI * i as f64 / n as f64;
+            let rad = r * k as f64 / rings as f64;
+            positions.push(Vec3::new(rad * a.cos(), rad * a.sin(), 0.0));
+        }
+    }
+    let mut faces = Vec::new();
+    for k in 1..=rings {
+        let (na, nb) = (if k == 1 { 1 } else { 6 * (k - 1) }, 6 * k);
+        let (sa, sb) = (starts[k - 1], starts[k]);
+        let ang = |i: usize, n: usize| i as f64 / n as f64;
+        let (mut i, mut j) = (0usize, 0usize);
+        while i < na || j < nb {
+            let a_i = (sa + i % na) as u32;
+            let b_j = (sb + j % nb) as u32;
+            let advance_b = j < nb && (i == na || na == 1 || ang(j + 1, nb) <= ang(i + 1, na));
+            if advance_b {
+                faces.push([a_i, b_j, (sb + (j + 1) % nb) as u32]);
+                j += 1;
+            } else {
+                faces.push([a_i, b_j, (sa + (i + 1) % na) as u32]);
+                i += 1;
+            }
+            if na == 1 && j == nb {
+                break;
+            }
+        }
+    }
+    TestMesh { positions, faces }
+}
+
+/// Open cylinder patch of radius `r`: angles `[0, span]` (span < 2π, so a disk), heights
+/// `[0, h]`, faces CCW seen from outside.
+fn cylinder_patch(na: usize, nz: usize, r: f64, span: f64, h: f64) -> TestMesh {
+    let mut m = grid(na, nz, span, h, 0.0, true);
+    for p in &mut m.positions {
+        let (a, z) = (p.x, p.y);
+        *p = Vec3::new(r * a.cos(), r * a.sin(), z);
+    }
+    m
+}
+
+fn boundary_loop(topo: &Topology) -> Vec<u32> {
+    let h0 = (0..topo.half_edge_count() as u32).find(|&h| topo.is_boundary_he(h)).unwrap();
+    let mut out = vec![topo.from(h0)];
+    let mut h = topo.next_boundary(h0);
+    while h != h0 {
+        out.push(topo.from(h));
+        h = topo.next_boundary(h);
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// Laplacian (DESIGN §2.5)
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn plane_cotan_laplacian_vanishes_at_interior_vertices() {
+    for (jitter, alt) in [(0.0, false), (0.3, true), (0.35, false)] {
+        let m = grid(12, 9, 3.0, 2.0, jitter, alt);
+        let topo = m.topo();
+        let d = laplacian_coordinates(&m.positions, &topo);
+        let (_, guarded) = cotan_weights(&m.positions, &topo);
+        assert_eq!(guarded, 0);
+        for v in 0..m.positions.len() as u32 {
+            if !topo.is_boundary_vertex(v) {
+                // relative to 1/h (the scale of a one-sided δ)
+                assert!(d[v as usize].norm() * 0.25 < 1e-12, "vertex {v}: {:?}", d[v as usize]);
+            }
+        }
+        // scale invariance of the weights (libigl's 1e±8 cube test)
+        for s in [1e-8, 1e8] {
+            let scaled: Vec<Vec3> = m.positions.iter().map(|p| p * s).collect();
+            let (w1, _) = cotan_weights(&m.positions, &topo);
+            let (w2, _) = cotan_weights(&scaled, &topo);
+            for (a, b) in w1.iter().zip(&w2) {
+                assert!((a - b).abs() <= 1e-12 * (1.0 + a.abs()));
+            }
+        }
+    }
+}
+
+#[test]
+fn sphere_laplacian_is_two_over_r_times_normal() {
+    let r = 2.0;
+    let m = icosphere(4, r);
+    let topo = m.topo();
+    let d = laplacian_coordinates(&m.positions, &topo);
+    let normals = meshmend::geometry::frames::vertex_normals(&m.positions, &topo);
+    // The 12 valence-5 vertices of the icosphere carry a known O(1) discretization error
+    // (≈ 15 %); every regular (valence-6) vertex must be within 1 %.
+    let mut max_rel = 0.0f64;
+    let mut max_rel_irregular = 0.0f64;
+    let mut mean_rel = 0.0;
+    for (i, di) in d.iter().enumerate() {
+        let n_out = m.positions[i] / r;
+        let rel = (di - n_out * (2.0 / r)).norm() / (2.0 / r);
+        if topo.outgoing(i as u32).count() == 6 {
+            max_rel = max_rel.max(rel);
+        } else {
+            max_rel_irregular = max_rel_irregular.max(rel);
+        }
+        mean_rel += rel;
+        // direction matches the (outward) vertex normal
+        assert!(di.normalize().dot(&normals[i]) > 0.999, "vertex {i}");
+        assert!(normals[i].dot(&n_out) > 0.9999);
+    }
+    mean_rel /= d.len() as f64;
+    assert!(mean_rel < 0.01, "mean relative error {mean_rel}");
+    assert!(max_rel < 0.01, "max relative error at valence-6 vertices {max_rel}");
+    assert!(max_rel_irregular < 0.2, "max relative error at valence-5 vertices {max_rel_irregular}");
+    // areas sum to the surface area, ≈ 4πr²
+    let total: f64 = vertex_areas(&m.positions, &topo).iter().sum();
+    assert!((total / (4.0 * PI * r * r) - 1.0).abs() < 0.01);
+    // uniform fallback points outward too
+    let u = uniform_laplacian_coordinates(&m.positions, &topo);
+    assert!(u.iter().zip(&normals).all(|(a, n)| a.dot(n) > 0.0));
+}
+
+#[test]
+fn degenerate_triangles_are_guarded_not_fatal() {
+    // a zero-area triangle and a sliver glued to a normal one
+    let positions = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.5, 1.0, 0.0),
+        Vec3::new(0.5, 0.0, 0.0),        // on edge 0–1: triangle (0, 3, 1) below is zero-area
+        Vec3::new(0.5, -1e-9, 0.0),      // sliver
+    ];
+    let faces = vec![[0, 1, 2], [1, 0, 3], [0, 4, 1]];
+    // faces 1 and 2 both use edge 1→0 … build them as separate meshes
+    for f in [vec![faces[0], faces[1]], vec![faces[0], faces[2]]] {
+        let topo = Topology::build(positions.len(), &f).unwrap();
+        let (w, guarded) = cotan_weights(&positions, &topo);
+        assert_eq!(guarded, 1);
+        assert!(w.iter().all(|x| x.is_finite() && x.abs() <= 0.5 * 1e3 + 1e-9));
+        let d = laplacian_coordinates(&positions, &topo);
+        assert!(d.iter().all(|x| x.iter().all(|c| c.is_finite())));
+    }
+}
+
+fn bumpy_disk() -> TestMesh {
+    let mut m = disk(12, 1.0);
+    for p in &mut m.positions {
+        p.z = 0.08 * (5.0 * p.x).sin() * (4.0 * p.y).cos() + 0.1 * p.x * p.x;
+    }
+    m
+}
+
+#[test]
+fn laplacian_round_trip_through_dirichlet_system() {
+    let m = bumpy_disk();
+    let topo = m.topo();
+    let delta = laplacian_coordinates(&m.positions, &topo);
+    let is_free: Vec<bool> = (0..m.positions.len() as u32).map(|v| !topo.is_boundary_vertex(v)).collect();
+    let sys = cotan_dirichlet_system(&m.positions, &topo, &is_free);
+    assert_eq!(sys.guarded, 0);
+    assert_eq!(sys.dim(), is_free.iter().filter(|&&f| f).count());
+    let solver = sys.solver().expect("SPD");
+    // start from garbage at the free vertices, anchors exact
+    let mut x: Vec<Vec3> = m
+        .positions
+        .iter()
+        .zip(&is_free)
+        .map(|(p, &f)| if f { Vec3::new(7.0, -3.0, 1.0) } else { *p })
+        .collect();
+    sys.solve_into(&solver, &delta, &mut x).unwrap();
+    let max_err = x.iter().zip(&m.positions).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(max_err < 1e-9, "round trip error {max_err}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sparse solvers
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn spd_solver_solves_known_system() {
+    // 1-D Dirichlet Laplacian tridiag(-1, 2, -1) of size n: with rhs = A·x_true.
+    let n = 50;
+    let mut t = Vec::new();
+    for i in 0..n {
+        t.push((i, i, 2.0));
+        if i + 1 < n {
+            t.push((i + 1, i, -1.0));
+            t.push((i, i + 1, -1.0)); // full matrix given: upper part is ignored
+        }
+    }
+    let solver = SpdSolver::new(n, &t).unwrap();
+    let xt: Vec<Vec3> = (0..n).map(|i| Vec3::new(i as f64, (i as f64).sin(), 1.0)).collect();
+    let rhs: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let mut r = xt[i] * 2.0;
+            if i > 0 {
+                r -= xt[i - 1];
+            }
+            if i + 1 < n {
+                r -= xt[i + 1];
+            }
+            r
+        })
+        .collect();
+    let x = solver.solve(&rhs).unwrap();
+    for (a, b) in x.iter().zip(&xt) {
+        assert!((a - b).norm() < 1e-10);
+    }
+    // same with lower-only triplets and duplicates summed
+    let lower: Vec<_> = t
+        .iter()
+        .filter(|e| e.0 >= e.1)
+        .flat_map(|&(i, j, v)| [(i, j, 0.5 * v), (i, j, 0.5 * v)])
+        .collect();
+    let s2 = SpdSolver::new(n, &lower).unwrap();
+    let flat: Vec<f64> = (0..3).flat_map(|c| rhs.iter().map(move |r| r[c])).collect();
+    let x2 = s2.solve_columns(&flat, 3).unwrap();
+    for i in 0..n {
+        for c in 0..3 {
+            assert!((x2[c * n + i] - xt[i][c]).abs() < 1e-10);
+        }
+    }
+    assert!(matches!(solver.solve(&rhs[1..]), Err(SolveError::RhsSize { .. })));
+}
+
+#[test]
+fn spd_solver_reports_non_spd_and_bad_input() {
+    // singular (pure Neumann Laplacian of a path)
+    let t = vec![(0, 0, 1.0), (1, 0, -1.0), (1, 1, 2.0), (2, 1, -1.0), (2, 2, 1.0)];
+    let e = SpdSolver::new(3, &t);
+    assert!(matches!(e, Err(SolveError::NotPositiveDefinite { .. })), "{e:?}");
+    // indefinite
+    let e = SpdSolver::new(2, &[(0, 0, 1.0), (1, 0, 2.0), (1, 1, 1.0)]);
+    assert!(matches!(e, Err(SolveError::NotPositiveDefinite { .. })), "{e:?}");
+    // negative diagonal
+    assert!(matches!(SpdSolver::new(1, &[(0, 0, -1.0)]), Err(SolveError::NotPositiveDefinite { .. })));
+    // bad index, NaN
+    assert!(matches!(SpdSolver::new(2, &[(2, 0, 1.0)]), Err(SolveError::IndexOutOfRange { .. })));
+    assert!(matches!(SpdSolver::new(1, &[(0, 0, f64::NAN)]), Err(SolveError::NonFiniteEntry { .. })));
+    // empty column: structurally singular
+    assert!(SpdSolver::new(2, &[(0, 0, 1.0)]).is_err());
+}
+
+#[test]
+fn lu_solves_known_non_symmetric_system() {
+    // A = [[4, 1, 0], [2, 5, 1], [0, 3, 6]], X = [[1, -1], [2, 0.5], [3, 2]]
+    let t = vec![(0, 0, 4.0), (0, 1, 1.0), (1, 0, 2.0), (1, 1, 5.0), (1, 2, 1.0), (2, 1, 3.0), (2, 2, 6.0)];
+    let x = [[1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]];
+    let mut rhs = vec![0.0; 6];
+    for c in 0..2 {
+        rhs[c * 3] = 4.0 * x[c][0] + x[c][1];
+        rhs[c * 3 + 1] = 2.0 * x[c][0] + 5.0 * x[c][1] + x[c][2];
+        rhs[c * 3 + 2] = 3.0 * x[c][1] + 6.0 * x[c][2];
+    }
+    let sol = lu_solve(3, &t, &rhs, 2).unwrap();
+    for c in 0..2 {
+        for i in 0..3 {
+            assert!((sol[c * 3 + i] - x[c][i]).abs() < 1e-13);
+        }
+    }
+    // a permutation matrix needs pivoting
+    let p = lu_solve(2, &[(0, 1, 1.0), (1, 0, 1.0)], &[3.0, 4.0], 1).unwrap();
+    assert!((p[0] - 4.0).abs() < 1e-15 && (p[1] - 3.0).abs() < 1e-15);
+    // singular: error, not panic
+    let s = lu_solve(2, &[(0, 0, 1.0), (0, 1, 2.0), (1, 0, 2.0), (1, 1, 4.0)], &[1.0, 1.0], 1);
+    assert!(s.is_err(), "{s:?}");
+    assert!(matches!(lu_solve(2, &[(0, 0, 1.0)], &[1.0], 1), Err(SolveError::RhsSize { .. })));
+}
