@@ -1,0 +1,603 @@
+//! The HTTP API (axum 0.8). `openapi.yaml` describes exactly these routes; [`route_table`]
+//! lists them and a test compares the two.
+
+use std::collections::HashMap;
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+use axum::Router;
+use axum::body::Body;
+use axum::extract::multipart::{Multipart, MultipartRejection};
+use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{MethodRouter, get};
+use serde_json::{Value, json};
+use tokio::io::AsyncWriteExt;
+
+use super::problem::{Kind, Problem};
+use super::store::{Cancel, JobRow, NewJob, STATES};
+use super::{AppState, blobs, meshes, now_ms, rfc3339};
+use crate::fill::FillParams;
+
+/// The OpenAPI document, served at `/openapi.yaml`.
+pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
+
+/// Largest `params` part accepted, bytes.
+const MAX_PARAMS_BYTES: usize = 64 * 1024;
+
+type ApiResult = Result<Response, Problem>;
+
+fn routes() -> Vec<(&'static str, &'static [&'static str], MethodRouter<AppState>)> {
+    vec![
+        ("/v1/jobs", &["get", "post"], get(list_jobs).post(submit).layer(DefaultBodyLimit::disable())),
+        ("/v1/jobs/{id}", &["get", "delete"], get(get_job).delete(delete_job)),
+        ("/v1/jobs/{id}/result", &["get"], get(get_result)),
+        ("/healthz", &["get"], get(healthz)),
+        ("/readyz", &["get"], get(readyz)),
+        ("/metrics", &["get"], get(metrics)),
+        ("/openapi.yaml", &["get"], get(openapi)),
+    ]
+}
+
+/// Every `(path, method)` the router serves, methods lowercase (HEAD is implied by GET).
+pub fn route_table() -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for (path, methods, _) in routes() {
+        for m in methods {
+            out.push((path.to_string(), m.to_string()));
+        }
+    }
+    out
+}
+
+/// The application router with its state.
+pub fn router(st: AppState) -> Router {
+    let mut r: Router<AppState> = Router::new();
+    for (path, _, mr) in routes() {
+        r = r.route(path, mr);
+    }
+    r.route_layer(middleware::from_fn_with_state(st.clone(), track))
+        .fallback(no_route)
+        .method_not_allowed_fallback(method_not_allowed)
+        .with_state(st)
+}
+
+async fn track(State(st): State<AppState>, req: Request, next: Next) -> Response {
+    let route = req.extensions().get::<MatchedPath>().map(|m| m.as_str().to_string()).unwrap_or_default();
+    let method = req.method().as_str().to_string();
+    let resp = next.run(req).await;
+    st.metrics.http(&method, &route, resp.status().as_u16());
+    resp
+}
+
+async fn no_route() -> Problem {
+    Problem::not_found("no such resource")
+}
+
+async fn method_not_allowed() -> Problem {
+    Problem::new(Kind::MethodNotAllowed, "this resource does not support that method")
+}
+
+// ---- job representation -------------------------------------------------------------
+
+fn parse_json(text: &Option<String>) -> Value {
+    text.as_deref().and_then(|t| serde_json::from_str(t).ok()).unwrap_or(Value::Null)
+}
+
+fn job_href(id: &str) -> String {
+    format!("/v1/jobs/{id}")
+}
+
+/// The public JSON of a job.
+pub fn job_json(j: &JobRow) -> Value {
+    let mut input = json!({
+        "name": j.input_name,
+        "format": j.input_format,
+        "bytes": j.input_bytes,
+        "validated": j.input_summary.is_some(),
+    });
+    if let (Value::Object(o), Value::Object(s)) = (&mut input, parse_json(&j.input_summary)) {
+        for (k, v) in s {
+            if k != "format" {
+                o.insert(k, v);
+            }
+        }
+    }
+    let queued_s = j.started_at.map(|s| (s - j.created_at) as f64 / 1000.0);
+    let run_s = match (j.started_at, j.finished_at) {
+        (Some(s), Some(f)) => Some((f - s) as f64 / 1000.0),
+        (Some(s), None) if j.state == "running" => Some((now_ms() - s) as f64 / 1000.0),
+        _ => None,
+    };
+    let result = match (&j.state[..], &j.result_format, j.purged_at) {
+        ("succeeded", Some(fmt), None) => json!({
+            "href": format!("{}/result", job_href(&j.id)),
+            "format": fmt,
+            "bytes": j.result_bytes,
+            "formats": ["ply", "obj", "stl", "off"],
+        }),
+        _ => Value::Null,
+    };
+    json!({
+        "id": j.id,
+        "state": j.state,
+        "stage": j.stage,
+        "progress": j.progress,
+        "attempt": j.attempt,
+        "max_attempts": j.max_attempts,
+        "cancel_requested": j.cancel_requested_at.is_some(),
+        "created_at": rfc3339(j.created_at),
+        "updated_at": rfc3339(j.updated_at),
+        "started_at": j.started_at.map(rfc3339),
+        "finished_at": j.finished_at.map(rfc3339),
+        "expires_at": j.expires_at.map(rfc3339),
+        "files_deleted": j.purged_at.is_some(),
+        "timings": {
+            "queued_seconds": queued_s,
+            "run_seconds": run_s,
+            "stages": parse_json(&j.stage_seconds),
+        },
+        "params": parse_json(&Some(j.params.clone())),
+        "input": input,
+        "report": parse_json(&j.report),
+        "result": result,
+        "error": parse_json(&j.error),
+        "links": { "self": job_href(&j.id) },
+    })
+}
+
+fn json_response(status: StatusCode, v: &Value) -> Response {
+    let mut r = (status, v.to_string()).into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    r
+}
+
+fn valid_id(id: &str) -> bool {
+    uuid::Uuid::parse_str(id).is_ok() && id.len() == 36
+}
+
+async fn load_job(st: &AppState, id: &str) -> Result<JobRow, Problem> {
+    if !valid_id(id) {
+        return Err(Problem::not_found(format!("no job `{id}`")));
+    }
+    st.store.get(id).await?.ok_or_else(|| Problem::not_found(format!("no job `{id}`")))
+}
+
+// ---- submit ---------------------------------------------------------------------------
+
+/// Removes a scratch file on drop unless disarmed.
+struct Scratch(Option<std::path::PathBuf>);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if let Some(p) = self.0.take() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// Reads (and discards) up to `cap` more bytes of the body so that the client, still
+/// sending, sees our error answer rather than a reset connection.
+async fn drain(mp: &mut Multipart, cap: u64) {
+    let mut seen = 0u64;
+    loop {
+        match mp.next_field().await {
+            Ok(Some(mut f)) => loop {
+                match f.chunk().await {
+                    Ok(Some(c)) => {
+                        seen += c.len() as u64;
+                        if seen > cap {
+                            return;
+                        }
+                    }
+                    _ => break,
+                }
+            },
+            _ => return,
+        }
+    }
+}
+
+fn multipart_problem(e: axum::extract::multipart::MultipartError) -> Problem {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        Problem::new(Kind::UploadTooLarge, e.body_text())
+    } else {
+        Problem::new(Kind::BadRequest, format!("malformed multipart body: {}", e.body_text()))
+    }
+}
+
+const DRAIN_CAP: u64 = 32 << 20;
+
+async fn submit(State(st): State<AppState>, headers: HeaderMap, mp: Result<Multipart, MultipartRejection>) -> ApiResult {
+    let t0 = Instant::now();
+    let mut received = 0u64;
+    let r = submit_inner(&st, &headers, mp, &mut received).await;
+    let outcome = match &r {
+        Ok(_) => "accepted".to_string(),
+        Err(p) => p.code.clone(),
+    };
+    st.metrics.upload(&outcome, received, t0.elapsed().as_secs_f64());
+    r
+}
+
+async fn submit_inner(
+    st: &AppState,
+    headers: &HeaderMap,
+    mp: Result<Multipart, MultipartRejection>,
+    received: &mut u64,
+) -> ApiResult {
+    let cfg = &st.cfg;
+    if !st.accepting.load(Ordering::SeqCst) {
+        return Err(Problem::new(Kind::ShuttingDown, "the server is shutting down; retry on another instance or later")
+            .with_retry_after(5));
+    }
+    let mut mp = mp.map_err(|e| {
+        Problem::new(Kind::BadRequest, format!("expected a multipart/form-data body with a `mesh` part: {}", e.body_text()))
+    })?;
+    let too_large = || {
+        Problem::new(Kind::UploadTooLarge, format!("the upload is larger than the limit of {} bytes", cfg.max_upload_bytes))
+    };
+    if let Some(len) = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok())
+    {
+        if len > cfg.max_upload_bytes.saturating_add(64 * 1024) {
+            drain(&mut mp, DRAIN_CAP).await;
+            return Err(too_large());
+        }
+    }
+    let queued = st.store.count_by_state().await?.into_iter().find(|(s, _)| s == "queued").map(|(_, n)| n).unwrap_or(0);
+    if queued as u64 >= cfg.max_queue_depth {
+        drain(&mut mp, DRAIN_CAP).await;
+        return Err(queue_full(queued));
+    }
+
+    let mut params: Option<FillParams> = None;
+    let mut mesh: Option<(Scratch, Option<String>, u64)> = None;
+    loop {
+        let field = match mp.next_field().await {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(e) => return Err(multipart_problem(e)),
+        };
+        let name = field.name().unwrap_or("").to_string();
+        match name.as_str() {
+            "params" => {
+                if params.is_some() {
+                    return Err(Problem::new(Kind::BadRequest, "more than one `params` part"));
+                }
+                let mut field = field;
+                let mut buf = Vec::new();
+                while let Some(c) = field.chunk().await.map_err(multipart_problem)? {
+                    *received += c.len() as u64;
+                    buf.extend_from_slice(&c);
+                    if buf.len() > MAX_PARAMS_BYTES {
+                        return Err(Problem::new(
+                            Kind::InvalidParams,
+                            format!("the `params` part is larger than {MAX_PARAMS_BYTES} bytes"),
+                        )
+                        .with_field("params"));
+                    }
+                }
+                let text = std::str::from_utf8(&buf).map_err(|_| {
+                    Problem::new(Kind::InvalidParams, "the `params` part is not UTF-8 text").with_field("params")
+                })?;
+                let p = if text.trim().is_empty() {
+                    FillParams::default()
+                } else {
+                    FillParams::from_json(text)
+                        .map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?
+                };
+                params = Some(p);
+            }
+            "mesh" => {
+                if mesh.is_some() {
+                    return Err(Problem::new(Kind::BadRequest, "more than one `mesh` part"));
+                }
+                let file_name = field.file_name().map(|s| s.to_string());
+                let path = st.blobs.scratch_path("upload");
+                let guard = Scratch(Some(path.clone()));
+                let file = tokio::fs::File::create(&path).await.map_err(|e| Problem::internal(format!("scratch file: {e}")))?;
+                let mut w = tokio::io::BufWriter::with_capacity(1 << 20, file);
+                let mut field = field;
+                let mut n = 0u64;
+                loop {
+                    let chunk = match field.chunk().await {
+                        Ok(Some(c)) => c,
+                        Ok(None) => break,
+                        Err(e) => return Err(multipart_problem(e)),
+                    };
+                    n += chunk.len() as u64;
+                    *received += chunk.len() as u64;
+                    if n > cfg.max_upload_bytes {
+                        drop(field);
+                        drain(&mut mp, DRAIN_CAP).await;
+                        return Err(too_large());
+                    }
+                    w.write_all(&chunk).await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
+                }
+                w.flush().await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
+                drop(w);
+                mesh = Some((guard, file_name, n));
+            }
+            other => {
+                return Err(Problem::new(
+                    Kind::BadRequest,
+                    format!("unexpected part `{other}`; the parts are `mesh` (file) and `params` (JSON)"),
+                ));
+            }
+        }
+    }
+    let params = params.unwrap_or_default();
+    let Some((guard, file_name, bytes)) = mesh else {
+        return Err(Problem::new(Kind::BadRequest, "missing the `mesh` part (the mesh file)"));
+    };
+    let path = guard.0.clone().unwrap_or_default();
+
+    // Format from the content; full validation now for uploads that are not too big.
+    let inline = bytes <= cfg.inline_validation_bytes;
+    let max_vertices = cfg.max_vertices;
+    let p2 = path.clone();
+    let (format, summary) = tokio::task::spawn_blocking(move || -> Result<_, Problem> {
+        let format = meshes::sniff(&p2)?;
+        let summary = if inline {
+            let prepared = meshes::load(&p2, format, max_vertices)?;
+            Some(meshes::summarize(&prepared, format).to_string())
+        } else {
+            None
+        };
+        Ok((format, summary))
+    })
+    .await
+    .map_err(|e| Problem::internal(format!("validation task: {e}")))??;
+
+    let id = uuid::Uuid::now_v7().to_string();
+    let ext = meshes::format_name(format);
+    let key = blobs::input_key(&id, ext);
+    st.blobs.put_file(&key, &path).await?;
+    let mut guard = guard;
+    guard.0 = None;
+    let job = NewJob {
+        id: id.clone(),
+        params: serde_json::to_string(&params).unwrap_or_else(|_| "{}".into()),
+        input_key: key,
+        input_name: file_name.map(|n| n.chars().take(255).collect()),
+        input_format: ext.to_string(),
+        input_bytes: bytes as i64,
+        input_summary: summary,
+        max_attempts: cfg.max_attempts as i64,
+        now: now_ms(),
+    };
+    let inserted = st.store.insert(job, cfg.max_queue_depth as i64).await;
+    match inserted {
+        Ok(true) => {}
+        Ok(false) => {
+            let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
+            return Err(queue_full(cfg.max_queue_depth as i64));
+        }
+        Err(e) => {
+            let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
+            return Err(e.into());
+        }
+    }
+    st.wake.notify_one();
+    tracing::info!(job = %id, bytes, format = ext, validated = inline, "job accepted");
+    let row = st.store.get(&id).await?.ok_or_else(|| Problem::internal("the new job vanished"))?;
+    let mut resp = json_response(StatusCode::ACCEPTED, &job_json(&row));
+    let h = resp.headers_mut();
+    if let Ok(v) = HeaderValue::from_str(&job_href(&id)) {
+        h.insert(header::LOCATION, v);
+    }
+    h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+    Ok(resp)
+}
+
+fn queue_full(queued: i64) -> Problem {
+    Problem::new(Kind::QueueFull, format!("{queued} jobs are waiting; the queue is full")).with_retry_after(10)
+}
+
+// ---- read, list, cancel -----------------------------------------------------------------
+
+async fn get_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult {
+    let j = load_job(&st, &id).await?;
+    let mut resp = json_response(StatusCode::OK, &job_json(&j));
+    if matches!(j.state.as_str(), "queued" | "running") {
+        resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+    }
+    Ok(resp)
+}
+
+async fn list_jobs(State(st): State<AppState>, q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>) -> ApiResult {
+    let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
+    let state = match q.get("state").map(|s| s.as_str()) {
+        None => None,
+        Some(s) if STATES.contains(&s) => Some(s.to_string()),
+        Some(s) => {
+            return Err(Problem::new(
+                Kind::BadRequest,
+                format!("`state` must be one of queued, running, succeeded, failed, canceled; got `{s}`"),
+            ));
+        }
+    };
+    let cursor = match q.get("cursor") {
+        None => None,
+        Some(c) if valid_id(c) => Some(c.to_string()),
+        Some(c) => return Err(Problem::new(Kind::BadRequest, format!("`cursor` is not a cursor returned by this API: `{c}`"))),
+    };
+    let limit = match q.get("limit") {
+        None => 20,
+        Some(l) => match l.parse::<i64>() {
+            Ok(n) if (1..=100).contains(&n) => n,
+            _ => return Err(Problem::new(Kind::BadRequest, format!("`limit` must be an integer in 1..=100; got `{l}`"))),
+        },
+    };
+    let mut rows = st.store.list(state.as_deref(), cursor.as_deref(), limit + 1).await?;
+    let more = rows.len() as i64 > limit;
+    rows.truncate(limit as usize);
+    let next = if more { rows.last().map(|r| r.id.clone()) } else { None };
+    let jobs: Vec<Value> = rows.iter().map(job_json).collect();
+    Ok(json_response(StatusCode::OK, &json!({ "jobs": jobs, "next_cursor": next })))
+}
+
+async fn delete_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult {
+    if !valid_id(&id) {
+        return Err(Problem::not_found(format!("no job `{id}`")));
+    }
+    let ttl = st.cfg.result_ttl.as_millis() as i64;
+    let now = now_ms();
+    match st.store.request_cancel(&id, now, ttl).await? {
+        Cancel::NotFound => Err(Problem::not_found(format!("no job `{id}`"))),
+        Cancel::Canceled(_) => {
+            st.blobs.delete_prefix(&blobs::job_prefix(&id)).await?;
+            st.store.mark_purged(&id, now).await?;
+            tracing::info!(job = %id, "canceled while queued");
+            let j = load_job(&st, &id).await?;
+            Ok(json_response(StatusCode::OK, &job_json(&j)))
+        }
+        Cancel::Requested(j) => {
+            tracing::info!(job = %id, "cancel requested");
+            st.wake.notify_one();
+            Ok(json_response(StatusCode::ACCEPTED, &job_json(&j)))
+        }
+        Cancel::Finished(_) => {
+            st.blobs.delete_prefix(&blobs::job_prefix(&id)).await?;
+            st.store.mark_purged(&id, now).await?;
+            let j = load_job(&st, &id).await?;
+            Ok(json_response(StatusCode::OK, &job_json(&j)))
+        }
+    }
+}
+
+// ---- result -------------------------------------------------------------------------------
+
+fn download_name(input_name: Option<&str>, ext: &str) -> String {
+    let stem = input_name
+        .map(|n| std::path::Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string())
+        .unwrap_or_default();
+    let safe: String = stem
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        .take(100)
+        .collect();
+    let safe = if safe.is_empty() { "mesh".to_string() } else { safe };
+    format!("{safe}-filled.{ext}")
+}
+
+async fn get_result(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult {
+    let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
+    let j = load_job(&st, &id).await?;
+    let want = match q.get("format") {
+        None => None,
+        Some(f) => Some(meshes::parse_format(f).ok_or_else(|| {
+            Problem::new(Kind::BadRequest, format!("`format` must be one of ply, obj, stl, off; got `{f}`"))
+        })?),
+    };
+    if j.state != "succeeded" {
+        let detail = match j.state.as_str() {
+            "queued" | "running" => format!("the job is {}; poll {} until it has succeeded", j.state, job_href(&id)),
+            "failed" => format!(
+                "the job failed: {}",
+                parse_json(&j.error).get("detail").and_then(|d| d.as_str()).unwrap_or("see the job's `error`")
+            ),
+            other => format!("the job is {other}"),
+        };
+        return Err(Problem::new(Kind::NoResult, detail));
+    }
+    let (Some(stored_key), Some(stored_fmt)) = (j.result_key.clone(), j.result_format.clone()) else {
+        return Err(Problem::new(Kind::ResultGone, "the result is not available"));
+    };
+    if j.purged_at.is_some() {
+        return Err(Problem::new(Kind::ResultGone, "the result expired or was deleted"));
+    }
+    let stored = meshes::parse_format(&stored_fmt).ok_or_else(|| Problem::internal("bad stored result format"))?;
+    let format = want.unwrap_or(stored);
+    let ext = meshes::format_name(format);
+    let key = if format == stored { stored_key.clone() } else { blobs::result_key(&id, j.attempt, ext) };
+    let etag = format!("\"{}-{}-{}\"", j.id, j.attempt, ext);
+    if let Some(inm) = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()) {
+        if inm.split(',').any(|t| t.trim() == etag || t.trim() == "*") {
+            let mut r = StatusCode::NOT_MODIFIED.into_response();
+            if let Ok(v) = HeaderValue::from_str(&etag) {
+                r.headers_mut().insert(header::ETAG, v);
+            }
+            return Ok(r);
+        }
+    }
+    if format != stored && !st.blobs.exists(&key).await? {
+        // Convert once and keep the conversion beside the result.
+        let src = st.blobs.local_path(&stored_key).await.map_err(|e| match e {
+            blobs::BlobError::NotFound(_) => Problem::new(Kind::ResultGone, "the result expired or was deleted"),
+            other => other.into(),
+        })?;
+        let out = st.blobs.scratch_path(&format!("convert.{ext}"));
+        let out2 = out.clone();
+        let binary = FillParams::from_json(&j.params).map(|p| p.output.binary).unwrap_or(true);
+        let max_vertices = usize::MAX / 8;
+        let converted = tokio::task::spawn_blocking(move || -> Result<(), Problem> {
+            let mesh = crate::mesh::io::read_path(&src, &meshes::limits(max_vertices))
+                .map_err(|e| Problem::internal(format!("reading the result: {e}")))?;
+            crate::mesh::io::write_path(&mesh, &out2, format, &crate::mesh::io::WriteOptions { binary })
+                .map_err(|e| Problem::new(Kind::BadRequest, format!("the result cannot be written as {ext}: {e}")))
+        })
+        .await
+        .map_err(|e| Problem::internal(format!("conversion task: {e}")))?;
+        let _guard = Scratch(Some(out.clone()));
+        converted?;
+        st.blobs.put_file(&key, &out).await?;
+    }
+    let reader = st.blobs.open(&key).await.map_err(|e| match e {
+        blobs::BlobError::NotFound(_) => Problem::new(Kind::ResultGone, "the result expired or was deleted"),
+        other => other.into(),
+    })?;
+    let name = download_name(j.input_name.as_deref(), ext);
+    let mut resp = Response::new(Body::from_stream(reader.stream));
+    let h = resp.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(meshes::media_type(format)));
+    h.insert(header::CONTENT_LENGTH, HeaderValue::from(reader.len));
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{name}\"")) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    if let Ok(v) = HeaderValue::from_str(&etag) {
+        h.insert(header::ETAG, v);
+    }
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=0, must-revalidate"));
+    Ok(resp)
+}
+
+// ---- operations ---------------------------------------------------------------------------
+
+async fn healthz() -> Response {
+    json_response(StatusCode::OK, &json!({ "status": "ok" }))
+}
+
+async fn readyz(State(st): State<AppState>) -> ApiResult {
+    if !st.accepting.load(Ordering::SeqCst) {
+        return Err(Problem::new(Kind::ShuttingDown, "the server is shutting down").with_retry_after(5));
+    }
+    if let Err(e) = st.store.ping().await {
+        return Err(Problem::new(Kind::NotReady, format!("the job store does not answer: {e}")).with_retry_after(5));
+    }
+    if let Err(e) = st.blobs.check_writable().await {
+        return Err(Problem::new(Kind::NotReady, format!("blob storage is not writable: {e}")).with_retry_after(5));
+    }
+    Ok(json_response(StatusCode::OK, &json!({ "status": "ready" })))
+}
+
+async fn metrics(State(st): State<AppState>) -> ApiResult {
+    let states = st.store.count_by_state().await?;
+    let text = st.metrics.render(&states, st.busy.load(Ordering::Relaxed), st.cfg.workers);
+    let mut r = text.into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    Ok(r)
+}
+
+async fn openapi() -> Response {
+    let mut r = OPENAPI_YAML.into_response();
+    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"));
+    r
+}

@@ -1,0 +1,432 @@
+//! End-to-end tests of `meshmend serve` over real HTTP on random ports, each with its own
+//! temporary data folder and SQLite database. Servers run in-process or, where a process has
+//! to die, as child processes of the real binary.
+
+mod common;
+
+use std::collections::HashSet;
+
+use common::*;
+use meshmend::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use meshmend::mesh::io::{Format, ReadLimits, read_bytes};
+use meshmend::mesh::validate::prepare;
+
+const SMOOTH: &str = r#"{"mode": "smooth"}"#;
+
+fn holes_grid() -> TestMesh {
+    grid_with_holes(24, &[(4, 4, 3), (14, 12, 4)])
+}
+
+/// Parses a downloaded mesh and checks: no hole left (only the grid's outer border is a
+/// boundary loop) and the original vertices first, bit for bit.
+fn check_filled(bytes: &[u8], format: Format, original: &TestMesh) {
+    let mesh = read_bytes(bytes, Some(format), &ReadLimits::default()).expect("the result reads back");
+    assert!(mesh.vertex_count() >= original.positions.len());
+    for (i, p) in original.positions.iter().enumerate() {
+        let q = mesh.positions[i];
+        assert_eq!(
+            [q.x.to_bits(), q.y.to_bits(), q.z.to_bits()],
+            [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()],
+            "vertex {i} changed"
+        );
+    }
+    let prepared = prepare(mesh).expect("the result is a valid mesh");
+    let mut loops = boundary_loops(&prepared.mesh, &prepared.topology);
+    let area = prepared.mesh.area();
+    classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
+    let holes: Vec<_> = loops.iter().filter(|l| !l.outer).collect();
+    assert!(holes.is_empty(), "holes left open: {holes:?}");
+    assert_eq!(loops.len(), 1, "only the outer border remains");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn submit_poll_download_fills_every_hole() {
+    let srv = InProcess::start(|_| {}).await;
+    let api = Api::new(&srv.base);
+    let mesh = holes_grid();
+    let r = api.submit(to_ply(&mesh), "scan-01.ply", None).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let job = r.json();
+    let id = job["id"].as_str().unwrap().to_string();
+    assert_eq!(r.header("location").unwrap(), format!("/v1/jobs/{id}"));
+    assert!(matches!(job["state"].as_str(), Some("queued" | "running")));
+    // Validated at submission: the summary lists the two holes and the outer border.
+    assert_eq!(job["input"]["validated"], true);
+    assert_eq!(job["input"]["holes"], 2);
+    assert_eq!(job["input"]["vertices"], mesh.positions.len());
+    assert_eq!(job["input"]["loops"].as_array().unwrap().len(), 3);
+
+    let done = api.wait_terminal(&id).await;
+    assert_eq!(done["state"], "succeeded", "{done:#}");
+    assert_eq!(done["progress"], 1.0);
+    assert_eq!(done["attempt"], 1);
+    assert!(done["report"]["holes"].as_array().unwrap().len() == 2, "{done:#}");
+    assert!(done["timings"]["run_seconds"].as_f64().unwrap() >= 0.0);
+    assert!(done["finished_at"].as_str().is_some());
+    assert_eq!(done["result"]["format"], "ply");
+
+    let r = api.get(&format!("/v1/jobs/{id}/result")).await;
+    assert_eq!(r.status, 200);
+    assert_eq!(r.header("content-disposition").unwrap(), "attachment; filename=\"scan-01-filled.ply\"");
+    let etag = r.header("etag").unwrap();
+    check_filled(&r.body, Format::Ply, &mesh);
+    let again = api.get_with(&format!("/v1/jobs/{id}/result"), &[("if-none-match", &etag)]).await;
+    assert_eq!(again.status, 304);
+
+    for (name, format) in [("obj", Format::Obj), ("off", Format::Off), ("stl", Format::Stl)] {
+        let r = api.get(&format!("/v1/jobs/{id}/result?format={name}")).await;
+        assert_eq!(r.status, 200, "{name}");
+        assert!(r.header("content-disposition").unwrap().ends_with(&format!("-filled.{name}\"")));
+        assert_ne!(r.header("etag").unwrap(), etag);
+        if format != Format::Stl {
+            // STL stores f32 triangles and welds vertices: no index identity to check.
+            check_filled(&r.body, format, &mesh);
+        } else {
+            assert!(read_bytes(&r.body, Some(format), &ReadLimits::default()).is_ok());
+        }
+    }
+    let bad = api.get(&format!("/v1/jobs/{id}/result?format=xyz")).await;
+    bad.assert_problem(400, "bad-request");
+
+    // Deleting a finished job deletes its files; the record stays, the result is gone.
+    let r = api.delete(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(r.status, 200);
+    assert_eq!(r.json()["files_deleted"], true);
+    assert!(!blob_dir(srv.dir.path(), &id).exists());
+    api.get(&format!("/v1/jobs/{id}/result")).await.assert_problem(410, "result-gone");
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_uploads_get_their_problem() {
+    let srv = InProcess::start(|a| {
+        a.max_upload_bytes = 1 << 20;
+        a.max_vertices = 400;
+    })
+    .await;
+    let api = Api::new(&srv.base);
+    let small = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
+
+    // Not a mesh.
+    let r = api.submit(b"hello, this is not a mesh\n".to_vec(), "notes.ply", None).await;
+    r.assert_problem(415, "unsupported-format");
+    // Empty.
+    api.submit(Vec::new(), "empty.ply", None).await.assert_problem(415, "unsupported-format");
+    // Truncated: the header promises more vertices than the file holds.
+    let cut = small[..small.len() / 2].to_vec();
+    let p = api.submit(cut, "cut.ply", None).await.assert_problem(422, "invalid-mesh");
+    assert!(p["detail"].as_str().unwrap().contains("PLY"), "{p}");
+    // Too large (upload bytes).
+    let big = vec![b'#'; 2 << 20];
+    api.submit(big, "big.obj", None).await.assert_problem(413, "upload-too-large");
+    // Too many vertices.
+    let many = to_ply(&grid_with_holes(30, &[(5, 5, 3)]));
+    api.submit(many, "many.ply", None).await.assert_problem(422, "mesh-too-large");
+    // Invalid mesh: an edge shared by three faces.
+    let nm = b"OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n".to_vec();
+    api.submit(nm, "nm.off", None).await.assert_problem(422, "invalid-mesh");
+    // Bad params: out of range, unknown field, not JSON, wrong type.
+    let p = api.submit(small.clone(), "a.ply", Some(r#"{"smoothing": {"lambda": 5}}"#)).await.assert_problem(422, "invalid-params");
+    assert_eq!(p["field"], "smoothing.lambda");
+    let p = api.submit(small.clone(), "a.ply", Some(r#"{"colour": "red"}"#)).await.assert_problem(422, "invalid-params");
+    assert!(p["detail"].as_str().unwrap().contains("colour"), "{p}");
+    api.submit(small.clone(), "a.ply", Some("{mode: smooth")).await.assert_problem(422, "invalid-params");
+    api.submit(small.clone(), "a.ply", Some(r#"{"mode": 3}"#)).await.assert_problem(422, "invalid-params");
+    // Malformed requests.
+    let form = reqwest::multipart::Form::new().text("params", SMOOTH);
+    let r = api.send("POST no mesh", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    r.assert_problem(400, "bad-request");
+    let r = api.send("POST json", api.http.post(format!("{}/v1/jobs", api.base)).body("{}")).await;
+    r.assert_problem(400, "bad-request");
+    let form = reqwest::multipart::Form::new().part("mesh", reqwest::multipart::Part::bytes(small.clone())).text("extra", "x");
+    let r = api.send("POST extra", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    r.assert_problem(400, "bad-request");
+    // Unknown job, bad ids, bad list queries, unknown route, wrong method.
+    api.get("/v1/jobs/0190b1d2-0000-7000-8000-000000000000").await.assert_problem(404, "not-found");
+    api.get("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
+    api.delete("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
+    api.get("/v1/jobs?state=done").await.assert_problem(400, "bad-request");
+    api.get("/v1/jobs?limit=0").await.assert_problem(400, "bad-request");
+    api.get("/v1/jobs?cursor=xyz").await.assert_problem(400, "bad-request");
+    api.get("/v2/nothing").await.assert_problem(404, "not-found");
+    let r = api.send("PUT", api.http.put(format!("{}/v1/jobs", api.base))).await;
+    r.assert_problem(405, "method-not-allowed");
+    // Nothing was accepted.
+    let list = api.get("/v1/jobs").await.json();
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 0);
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_running_and_queued_jobs() {
+    // One worker, and a pause at every stage so the job is observably running.
+    let srv = InProcess::start(|a| {
+        a.workers = Some(1);
+        a.debug_stage_delay_ms = 400;
+    })
+    .await;
+    let api = Api::new(&srv.base);
+    let mesh = to_ply(&holes_grid());
+    let a = api.submit(mesh.clone(), "a.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    let b = api.submit(mesh.clone(), "b.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    api.poll_until(&a, "running", |j| j["state"] == "running").await;
+
+    // b waits behind a: canceled at once.
+    let r = api.delete(&format!("/v1/jobs/{b}")).await;
+    assert_eq!(r.status, 200);
+    assert_eq!(r.json()["state"], "canceled");
+    assert!(!blob_dir(srv.dir.path(), &b).exists());
+
+    // a is running: the cancel reaches the pipeline, the job ends canceled, files deleted.
+    let r = api.delete(&format!("/v1/jobs/{a}")).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(r.json()["cancel_requested"], true);
+    let done = api.wait_terminal(&a).await;
+    assert_eq!(done["state"], "canceled", "{done:#}");
+    assert!(done["finished_at"].as_str().is_some());
+    let p = api.get(&format!("/v1/jobs/{a}/result")).await.assert_problem(409, "no-result");
+    assert!(p["detail"].as_str().unwrap().contains("canceled"));
+    for _ in 0..200 {
+        if !blob_dir(srv.dir.path(), &a).exists() {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert!(!blob_dir(srv.dir.path(), &a).exists());
+    // Canceling again is harmless.
+    assert_eq!(api.delete(&format!("/v1/jobs/{a}")).await.status, 200);
+    let canceled = api.get("/v1/jobs?state=canceled").await.json();
+    assert_eq!(canceled["jobs"].as_array().unwrap().len(), 2);
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fifty_concurrent_submissions_all_finish() {
+    let srv = InProcess::start(|a| a.workers = Some(2)).await;
+    let api = Api::new(&srv.base);
+    let mesh = grid_with_holes(10, &[(3, 3, 2)]);
+    let body = to_ply(&mesh);
+    let mut tasks = Vec::new();
+    for i in 0..50 {
+        let (api, body) = (api.clone(), body.clone());
+        tasks.push(tokio::spawn(async move { api.submit(body, &format!("m{i}.ply"), Some(SMOOTH)).await }));
+    }
+    let mut ids = Vec::new();
+    for t in tasks {
+        let r = t.await.unwrap();
+        assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+        ids.push(r.json()["id"].as_str().unwrap().to_string());
+    }
+    assert_eq!(ids.iter().collect::<HashSet<_>>().len(), 50);
+    for id in &ids {
+        let j = api.wait_terminal(id).await;
+        assert_eq!(j["state"], "succeeded", "{j:#}");
+    }
+    // Cursor pagination over all of them, newest first, no duplicates.
+    let mut seen = Vec::new();
+    let mut cursor: Option<String> = None;
+    loop {
+        let q = match &cursor {
+            Some(c) => format!("/v1/jobs?state=succeeded&limit=7&cursor={c}"),
+            None => "/v1/jobs?state=succeeded&limit=7".to_string(),
+        };
+        let page = api.get(&q).await.json();
+        for j in page["jobs"].as_array().unwrap() {
+            seen.push(j["id"].as_str().unwrap().to_string());
+        }
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_string()),
+            None => break,
+        }
+    }
+    assert_eq!(seen.len(), 50);
+    let mut sorted = seen.clone();
+    sorted.sort();
+    sorted.reverse();
+    assert_eq!(seen, sorted, "newest first");
+    assert_eq!(seen.iter().collect::<HashSet<_>>(), ids.iter().collect::<HashSet<_>>());
+    let m = String::from_utf8(api.get("/metrics").await.body).unwrap();
+    assert!(m.contains("meshmend_jobs{state=\"succeeded\"} 50"), "{m}");
+    assert!(m.contains("meshmend_uploads_total{outcome=\"accepted\"} 50"), "{m}");
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn queue_depth_limit_answers_503_with_retry_after() {
+    let srv = InProcess::start(|a| {
+        a.workers = Some(1);
+        a.max_queue_depth = 1;
+        a.debug_stage_delay_ms = 300;
+    })
+    .await;
+    let api = Api::new(&srv.base);
+    let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
+    let a = api.submit(body.clone(), "a.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    api.poll_until(&a, "running", |j| j["state"] == "running").await;
+    let b = api.submit(body.clone(), "b.ply", Some(SMOOTH)).await;
+    assert_eq!(b.status, 202);
+    let c = api.submit(body.clone(), "c.ply", Some(SMOOTH)).await;
+    let p = c.assert_problem(503, "queue-full");
+    assert!(p["retry_after"].as_u64().is_some());
+    assert!(c.header("retry-after").is_some());
+    // 503 is the intended backpressure answer here, not a server error; clear it.
+    api.statuses.lock().unwrap().clear();
+    for id in [a, b.json()["id"].as_str().unwrap().to_string()] {
+        assert_eq!(api.delete(&format!("/v1/jobs/{id}")).await.status / 100, 2);
+    }
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[test]
+fn killed_server_restarts_and_finishes_the_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("MESHMEND_LEASE_SECONDS", "2"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "700")];
+    let server = ChildServer::start(dir.path(), &env);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let mesh = holes_grid();
+    let id = rt.block_on(async {
+        let api = Api::new(&server.base);
+        let r = api.submit(to_ply(&mesh), "k.ply", Some(SMOOTH)).await;
+        assert_eq!(r.status, 202);
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        api.poll_until(&id, "running", |j| j["state"] == "running").await;
+        id
+    });
+    server.kill9();
+
+    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "2")]);
+    rt.block_on(async {
+        let api = Api::new(&server.base);
+        let j = api.wait_terminal(&id).await;
+        assert_eq!(j["state"], "succeeded", "{j:#}");
+        assert_eq!(j["attempt"], 2, "the second attempt finished it");
+        let r = api.get(&format!("/v1/jobs/{id}/result")).await;
+        assert_eq!(r.status, 200);
+        check_filled(&r.body, Format::Ply, &mesh);
+        api.assert_no_5xx();
+    });
+    assert!(server.terminate(), "clean exit on SIGTERM");
+}
+
+#[test]
+fn sigterm_hands_the_running_job_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "0"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "3000")];
+    let server = ChildServer::start(dir.path(), &env);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let id = rt.block_on(async {
+        let api = Api::new(&server.base);
+        let r = api.submit(to_ply(&holes_grid()), "t.ply", Some(SMOOTH)).await;
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        api.poll_until(&id, "running", |j| j["state"] == "running").await;
+        id
+    });
+    assert!(server.terminate(), "clean exit on SIGTERM");
+
+    let server = ChildServer::start(dir.path(), &[]);
+    rt.block_on(async {
+        let api = Api::new(&server.base);
+        let j = api.get(&format!("/v1/jobs/{id}")).await.json();
+        assert!(matches!(j["state"].as_str(), Some("queued" | "running" | "succeeded")), "{j:#}");
+        let j = api.wait_terminal(&id).await;
+        assert_eq!(j["state"], "succeeded", "{j:#}");
+        assert_eq!(j["attempt"], 1, "a handed-back attempt does not count");
+        api.assert_no_5xx();
+    });
+}
+
+/// Every route of the router is in openapi.yaml and every operation of openapi.yaml is
+/// served (checked both from the route table and against the live server).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn routes_match_openapi() {
+    let spec = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/openapi.yaml")).unwrap();
+    assert_eq!(spec, meshmend::service::api::OPENAPI_YAML, "the served spec is the file");
+    // `paths:` entries are at two spaces, operations at four (this file's layout).
+    let mut in_paths = false;
+    let mut path = String::new();
+    let mut spec_ops = HashSet::new();
+    for line in spec.lines() {
+        if !line.starts_with(' ') && !line.is_empty() {
+            in_paths = line.trim_end() == "paths:";
+            continue;
+        }
+        if !in_paths {
+            continue;
+        }
+        if let Some(p) = line.strip_prefix("  ").filter(|l| !l.starts_with(' ')) {
+            path = p.trim_end().trim_end_matches(':').trim_matches('"').trim_matches('\'').to_string();
+        } else if let Some(m) = line.strip_prefix("    ").filter(|l| !l.starts_with(' ')) {
+            let m = m.trim_end().trim_end_matches(':');
+            if ["get", "put", "post", "delete", "patch", "head", "options", "trace"].contains(&m) {
+                spec_ops.insert((path.clone(), m.to_string()));
+            }
+        }
+    }
+    let routes: HashSet<(String, String)> = meshmend::service::api::route_table().into_iter().collect();
+    let missing_in_spec: Vec<_> = routes.difference(&spec_ops).collect();
+    let missing_in_router: Vec<_> = spec_ops.difference(&routes).collect();
+    assert!(missing_in_spec.is_empty(), "served but not in openapi.yaml: {missing_in_spec:?}");
+    assert!(missing_in_router.is_empty(), "in openapi.yaml but not served: {missing_in_router:?}");
+
+    let srv = InProcess::start(|_| {}).await;
+    let api = Api::new(&srv.base);
+    for (path, method) in &spec_ops {
+        let url = format!("{}{}", srv.base, path.replace("{id}", "0190b1d2-0000-7000-8000-000000000000"));
+        let m = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()).unwrap();
+        let r = api.send(&format!("{method} {path}"), api.http.request(m, url)).await;
+        assert_ne!(r.status, 405, "{method} {path}");
+        if r.status == 404 {
+            // Only "no such job" may be a 404, never "no such route".
+            let p = r.json();
+            assert!(p["detail"].as_str().unwrap().starts_with("no job"), "{method} {path}: {p}");
+        }
+    }
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_readiness_metrics_and_healthcheck() {
+    let srv = InProcess::start(|_| {}).await;
+    let api = Api::new(&srv.base);
+    assert_eq!(api.get("/healthz").await.json()["status"], "ok");
+    assert_eq!(api.get("/readyz").await.json()["status"], "ready");
+    let m = api.get("/metrics").await;
+    assert!(m.header("content-type").unwrap().starts_with("text/plain"));
+    let text = String::from_utf8(m.body).unwrap();
+    for needle in ["meshmend_jobs{state=\"queued\"} 0", "meshmend_queue_depth 0", "meshmend_upload_bytes_total"] {
+        assert!(text.contains(needle), "{needle} missing from:\n{text}");
+    }
+    let base = srv.base.clone();
+    let ok = tokio::task::spawn_blocking(move || meshmend::service::healthcheck(&format!("{base}/healthz"))).await.unwrap();
+    assert!(ok.is_ok(), "{ok:?}");
+    let bad = tokio::task::spawn_blocking(|| meshmend::service::healthcheck("http://127.0.0.1:9/healthz")).await.unwrap();
+    assert!(bad.is_err());
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn finished_results_expire() {
+    let srv = InProcess::start(|a| {
+        a.result_ttl_seconds = 1;
+        a.lease_seconds = 1;
+    })
+    .await;
+    let api = Api::new(&srv.base);
+    let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
+    let id = api.submit(body, "e.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    let j = api.wait_terminal(&id).await;
+    assert_eq!(j["state"], "succeeded", "{j:#}");
+    let j = api.poll_until(&id, "expired", |j| j["files_deleted"] == true).await;
+    assert!(j["result"].is_null());
+    api.get(&format!("/v1/jobs/{id}/result")).await.assert_problem(410, "result-gone");
+    assert!(!blob_dir(srv.dir.path(), &id).exists());
+    api.assert_no_5xx();
+    srv.stop().await;
+}
