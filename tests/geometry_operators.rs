@@ -7,6 +7,13 @@ use meshmend::geometry::laplacian::{
     cotan_dirichlet_system, cotan_weights, laplacian_coordinates, uniform_laplacian_coordinates,
     vertex_areas,
 };
+use meshmend::geometry::frames::{
+    jacobian_in_frame, jacobian_world_to_uv, tangent_frames, vertex_normals,
+};
+use meshmend::geometry::geodesic::dijkstra;
+use meshmend::geometry::parameterize::{
+    ParamError, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats,
+};
 use meshmend::geometry::sparse::{SolveError, SpdSolver, lu_solve};
 use meshmend::mesh::topology::Topology;
 use meshmend::mesh::Vec3;
@@ -247,7 +254,7 @@ fn sphere_laplacian_is_two_over_r_times_normal() {
     let m = icosphere(4, r);
     let topo = m.topo();
     let d = laplacian_coordinates(&m.positions, &topo);
-    let normals = meshmend::geometry::frames::vertex_normals(&m.positions, &topo);
+    let normals = vertex_normals(&m.positions, &topo);
     // The 12 valence-5 vertices of the icosphere carry a known O(1) discretization error
     // (≈ 15 %); every regular (valence-6) vertex must be within 1 %.
     let mut max_rel = 0.0f64;
@@ -423,4 +430,216 @@ fn lu_solves_known_non_symmetric_system() {
     let s = lu_solve(2, &[(0, 0, 1.0), (0, 1, 2.0), (1, 0, 2.0), (1, 1, 4.0)], &[1.0, 1.0], 1);
     assert!(s.is_err(), "{s:?}");
     assert!(matches!(lu_solve(2, &[(0, 0, 1.0)], &[1.0], 1), Err(SolveError::RhsSize { .. })));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Mean-value parameterization (DESIGN §2.6)
+// ---------------------------------------------------------------------------------------------
+
+/// Checks a unit-square parameterization: no flipped or degenerate triangle, all (u, v) in
+/// [0, 1]², the outer loop on the square's boundary, interior vertices strictly inside.
+fn check_square_map(name: &str, m: &TestMesh) {
+    let topo = m.topo();
+    let outer = boundary_loop(&topo);
+    let (uv, stats) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(stats.guarded, 0, "{name}");
+    assert_eq!(flipped_triangles(&uv, &m.faces), 0, "{name}: flipped or degenerate triangles");
+    let on_edge = |t: [f64; 2]| t.iter().any(|&c| c == 0.0 || c == 1.0);
+    for (v, t) in uv.iter().enumerate() {
+        assert!(t.iter().all(|c| (0.0..=1.0).contains(c)), "{name}: vertex {v} at {t:?}");
+        if topo.is_boundary_vertex(v as u32) {
+            assert!(on_edge(*t), "{name}: boundary vertex {v} at {t:?} is not on the square's boundary");
+        } else {
+            assert!(t.iter().all(|&c| c > 0.0 && c < 1.0), "{name}: interior vertex {v} at {t:?}");
+        }
+    }
+    let corner_uv: Vec<[f64; 2]> = stats.corners.iter().map(|&c| uv[c as usize]).collect();
+    assert_eq!(corner_uv, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], "{name}");
+    // the reversed loop gives the same orientation
+    let rev: Vec<u32> = outer.iter().rev().copied().collect();
+    let uv2 = mean_value_unit_square(&m.positions, &topo, &rev).unwrap();
+    assert_eq!(flipped_triangles(&uv2, &m.faces), 0, "{name} (reversed loop)");
+}
+
+#[test]
+fn mean_value_map_of_disks_has_no_flips() {
+    check_square_map("disk", &disk(10, 1.0));
+    check_square_map("bumpy disk", &bumpy_disk());
+    check_square_map("grid", &grid(15, 10, 3.0, 2.0, 0.0, false));
+    check_square_map("jittered grid", &grid(20, 20, 1.0, 1.0, 0.35, true));
+    let cap = submesh(&icosphere(3, 1.0), |p| p.z > -0.2);
+    check_square_map("spherical cap", &cap);
+    check_square_map("cylinder patch", &cylinder_patch(24, 10, 1.0, 1.5 * PI, 2.0));
+}
+
+#[test]
+fn mean_value_map_reproduces_an_affine_square() {
+    // A planar square grid maps (up to the affine boundary) by linear precision of mean-value
+    // coordinates: interior vertices land on (x, y).
+    let m = grid(8, 8, 1.0, 1.0, 0.3, true);
+    let topo = m.topo();
+    let outer = boundary_loop(&topo);
+    let (uv, stats) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap();
+    // corners are the grid's corners, so the boundary map is the identity up to a symmetry
+    let c0 = m.positions[stats.corners[0] as usize];
+    let c1 = m.positions[stats.corners[1] as usize];
+    let c3 = m.positions[stats.corners[3] as usize];
+    let (ex, ey) = (c1 - c0, c3 - c0);
+    for (p, t) in m.positions.iter().zip(&uv) {
+        let q = c0 + ex * t[0] + ey * t[1];
+        assert!((q - p).norm() < 1e-12, "{p:?} ↦ {t:?}");
+    }
+}
+
+#[test]
+fn mean_value_map_rejects_non_disks() {
+    // annulus: the inner loop is another boundary
+    let ann = submesh(&disk(8, 1.0), |p| p.norm() > 0.3);
+    let topo = ann.topo();
+    let h0 = (0..topo.half_edge_count() as u32)
+        .filter(|&h| topo.is_boundary_he(h))
+        .max_by(|&a, &b| {
+            let ra = ann.positions[topo.from(a) as usize].norm();
+            let rb = ann.positions[topo.from(b) as usize].norm();
+            ra.total_cmp(&rb)
+        })
+        .unwrap();
+    let mut outer = vec![topo.from(h0)];
+    let mut h = topo.next_boundary(h0);
+    while h != h0 {
+        outer.push(topo.from(h));
+        h = topo.next_boundary(h);
+    }
+    let e = mean_value_unit_square(&ann.positions, &topo, &outer);
+    assert!(matches!(e, Err(ParamError::OtherBoundary(_))), "{e:?}");
+    // a loop that is not a boundary loop
+    let d = disk(4, 1.0);
+    let topo = d.topo();
+    let e = mean_value_unit_square(&d.positions, &topo, &[0, 1, 2, 3]);
+    assert!(matches!(e, Err(ParamError::NotBoundaryEdge { .. })), "{e:?}");
+    assert!(matches!(mean_value_unit_square(&d.positions, &topo, &[1, 2]), Err(ParamError::LoopTooShort(2))));
+    assert!(matches!(mean_value_unit_square(&d.positions, &topo, &[1, 2, 999]), Err(ParamError::VertexOutOfRange(999))));
+    // a closed sphere has no boundary to map
+    let s = icosphere(1, 1.0);
+    let topo = s.topo();
+    assert!(mean_value_unit_square(&s.positions, &topo, &[0, 1, 2]).is_err());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Frames (DESIGN §2.6, §2.7)
+// ---------------------------------------------------------------------------------------------
+
+fn check_frames(name: &str, m: &TestMesh, uv: &[[f64; 2]]) {
+    let topo = m.topo();
+    let normals = vertex_normals(&m.positions, &topo);
+    let frames = tangent_frames(&m.positions, &topo, uv);
+    for (i, f) in frames.iter().enumerate() {
+        let err = (f * f.transpose() - nalgebra::Matrix3::identity()).norm();
+        assert!(err < 1e-12, "{name}: frame {i} not orthonormal ({err})");
+        assert!((f.determinant() - 1.0).abs() < 1e-12, "{name}: det {}", f.determinant());
+        let n: Vec3 = f.row(1).transpose();
+        assert!((n - normals[i]).norm() < 1e-12, "{name}: N of frame {i}");
+        // δ_tan = M·δ_world: the normal maps to the tangent-space y axis, and back
+        let d = normals[i] * 0.7 + Vec3::new(0.1, -0.2, 0.3);
+        let t = f * d;
+        assert!((t.y - d.dot(&normals[i])).abs() < 1e-12);
+        assert!((f.transpose() * t - d).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn frames_on_a_plane_follow_the_u_direction() {
+    let m = grid(10, 6, 2.0, 1.0, 0.3, true);
+    let topo = m.topo();
+    // u = x (scaled), v = y
+    let uv: Vec<[f64; 2]> = m.positions.iter().map(|p| [p.x / 2.0, p.y]).collect();
+    check_frames("plane", &m, &uv);
+    let frames = tangent_frames(&m.positions, &topo, &uv);
+    let normals = vertex_normals(&m.positions, &topo);
+    let jac = jacobian_world_to_uv(&normals, &m.positions, &topo, &uv);
+    for (i, f) in frames.iter().enumerate() {
+        let (b, n, t): (Vec3, Vec3, Vec3) = (f.row(0).transpose(), f.row(1).transpose(), f.row(2).transpose());
+        assert!((n - Vec3::z()).norm() < 1e-12);
+        assert!((t - Vec3::x()).norm() < 1e-12, "T at {i}: {t:?}");
+        assert!((b - Vec3::y()).norm() < 1e-12, "B = N × T at {i}: {b:?}");
+        // linear u, v: exact Jacobian, a world step of 0.1 along T moves u by 0.05
+        let jtb = jacobian_in_frame(f, &jac[i]);
+        assert!((jtb - nalgebra::Matrix2::new(0.5, 0.0, 0.0, 1.0)).norm() < 1e-12, "{jtb}");
+    }
+}
+
+#[test]
+fn frames_are_orthonormal_on_curved_patches() {
+    let cap = submesh(&icosphere(3, 1.0), |p| p.z > -0.2);
+    let topo = cap.topo();
+    let uv = mean_value_unit_square(&cap.positions, &topo, &boundary_loop(&topo)).unwrap();
+    check_frames("cap", &cap, &uv);
+    let normals = vertex_normals(&cap.positions, &topo);
+    for (p, n) in cap.positions.iter().zip(&normals) {
+        assert!(n.dot(&p.normalize()) > 0.99, "cap normals point outward");
+    }
+    let cyl = cylinder_patch(24, 10, 1.0, 1.5 * PI, 2.0);
+    let topo = cyl.topo();
+    let uv = mean_value_unit_square(&cyl.positions, &topo, &boundary_loop(&topo)).unwrap();
+    check_frames("cylinder", &cyl, &uv);
+    // constant u: T falls back to some tangent, still a valid frame
+    let flat = vec![[0.5, 0.5]; cyl.positions.len()];
+    check_frames("cylinder, constant uv", &cyl, &flat);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Geodesic distance (DESIGN §2.2)
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn dijkstra_on_a_grid_matches_the_grid_metric() {
+    // Unit-spaced grid with diagonals (1,1): edge paths are at least the Euclidean distance and
+    // at most the octile-like metric of the available directions, ≤ 1.0824·Euclidean.
+    let n = 20;
+    let m = grid(n, n, n as f64, n as f64, 0.0, false);
+    let topo = m.topo();
+    let src = 0u32; // corner (0, 0)
+    let d = dijkstra(&m.positions, &topo, &[src], f64::INFINITY);
+    for (v, p) in m.positions.iter().enumerate() {
+        let e = p.norm();
+        let (dx, dy) = (p.x.abs(), p.y.abs());
+        // directions available: (1,0), (0,1), (1,1)
+        let octile = dx.max(dy) + (2f64.sqrt() - 1.0) * dx.min(dy);
+        assert!(d[v] >= e - 1e-12, "vertex {v}: {} < {e}", d[v]);
+        assert!(d[v] <= octile + 1e-9 && d[v] <= 1.0824 * e + 1e-9, "vertex {v}: {} vs {octile}", d[v]);
+        assert!((d[v] - octile).abs() < 1e-9, "here the octile metric is exact");
+    }
+    // max_distance: reached vertices are exact, the others infinite
+    let limited = dijkstra(&m.positions, &topo, &[src], 5.0);
+    for v in 0..d.len() {
+        if d[v] <= 5.0 {
+            assert_eq!(limited[v], d[v]);
+        } else {
+            assert!(limited[v].is_infinite());
+        }
+    }
+    // multi-source: the minimum of single-source distances; bad sources ignored
+    let other = (n * (n + 1) + n) as u32; // corner (n, n)
+    let both = dijkstra(&m.positions, &topo, &[src, other, 1_000_000], f64::INFINITY);
+    let d2 = dijkstra(&m.positions, &topo, &[other], f64::INFINITY);
+    for v in 0..d.len() {
+        assert_eq!(both[v], d[v].min(d2[v]));
+    }
+    // deterministic
+    assert_eq!(both, dijkstra(&m.positions, &topo, &[other, src], f64::INFINITY));
+}
+
+#[test]
+fn dijkstra_on_a_sphere_approximates_great_circles() {
+    let r = 1.0;
+    let m = icosphere(4, r);
+    let topo = m.topo();
+    let d = dijkstra(&m.positions, &topo, &[0], f64::INFINITY);
+    let p0 = m.positions[0];
+    for (v, p) in m.positions.iter().enumerate() {
+        let g = r * (p0.dot(p) / (r * r)).clamp(-1.0, 1.0).acos();
+        assert!(d[v] >= (p - p0).norm() - 1e-12, "never shorter than the chord");
+        assert!(d[v] <= 1.12 * g + 0.05, "vertex {v}: {} vs geodesic {g}", d[v]);
+    }
 }

@@ -1,0 +1,294 @@
+//! Mean-value parameterization of a disk onto the unit square (DESIGN §2.6).
+//!
+//! The outer loop goes to the square's boundary by arc length with four corners at about
+//! quarter arc lengths; every other vertex is a convex combination of its neighbours with
+//! Floater's mean-value weights `ωᵢⱼ = (tan(αᵢⱼ/2) + tan(βᵢⱼ/2)) / rᵢⱼ` (`αᵢⱼ, βᵢⱼ` the angles
+//! at `i` on either side of edge `ij`, `rᵢⱼ = |vᵢ − vⱼ|`). The weights are positive, so by
+//! Tutte/Floater the map is a bijection onto the (convex) square for a disk: no flipped
+//! triangle. One sparse LU solve (non-symmetric system) gives u and v together.
+//!
+//! Limitation (inherent to fixed convex boundaries): a face whose three vertices all lie on
+//! the outer loop *on the same side of the square* (an "ear" between two boundary edges)
+//! becomes a zero-area triangle. Ear vertices are preferred as corners, which removes up to
+//! four of them; [`uv_triangle_orientations`] reports any left.
+
+use crate::mesh::topology::Topology;
+use crate::mesh::Vec3;
+
+use super::sparse::{SolveError, lu_solve};
+
+/// Largest `tan(θ/2)` used (θ → π at a nearly flat corner); larger values are clamped.
+const TAN_HALF_MAX: f64 = 1e6;
+
+/// Why a mean-value parameterization could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("the outer loop has {0} vertices; at least 3 are needed")]
+    LoopTooShort(usize),
+    #[error("outer loop vertex {0} is out of range")]
+    VertexOutOfRange(u32),
+    #[error("outer loop visits vertex {0} twice")]
+    RepeatedVertex(u32),
+    #[error("outer loop step {a} → {b} is not a boundary edge (the loop must be one whole boundary loop, in order)")]
+    NotBoundaryEdge { a: u32, b: u32 },
+    #[error("vertex {0} lies on a boundary other than the outer loop: the domain is not a disk")]
+    OtherBoundary(u32),
+    #[error("vertex {0} belongs to no face")]
+    IsolatedVertex(u32),
+    #[error("the domain is not a disk (Euler characteristic {0}, expected 1)")]
+    NotADisk(i64),
+    #[error("the outer loop has zero or non-finite length")]
+    DegenerateLoop,
+    #[error("mean-value system: {0}")]
+    Solve(#[from] SolveError),
+}
+
+/// Side information about a parameterization.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamStats {
+    /// Vertices mapped to the square's corners (0,0), (1,0), (1,1), (0,1), in that order (the
+    /// last one repeats the third for a 3-vertex loop).
+    pub corners: [u32; 4],
+    /// Interior vertices whose mean-value weights all vanished (only degenerate faces) and that
+    /// fell back to uniform weights, plus skipped zero-length edge contributions.
+    pub guarded: usize,
+}
+
+/// Maps the disk `topo` with outer boundary loop `outer` to the unit square (DESIGN §2.6); see
+/// the module documentation. `outer` must be one entire boundary loop, in order, in either
+/// direction; the result's orientation always matches the faces' (counter-clockwise faces get
+/// positive signed area in (u, v)). Every vertex must belong to a face, and no vertex off
+/// `outer` may lie on a boundary. All results are in `[0, 1]²` (clamped against rounding: the
+/// interior values are convex combinations). O(V) assembly plus one sparse LU.
+pub fn mean_value_unit_square(
+    positions: &[Vec3],
+    topo: &Topology,
+    outer: &[u32],
+) -> Result<Vec<[f64; 2]>, ParamError> {
+    mean_value_unit_square_with_stats(positions, topo, outer).map(|r| r.0)
+}
+
+/// [`mean_value_unit_square`] plus [`ParamStats`].
+pub fn mean_value_unit_square_with_stats(
+    positions: &[Vec3],
+    topo: &Topology,
+    outer: &[u32],
+) -> Result<(Vec<[f64; 2]>, ParamStats), ParamError> {
+    let n = topo.vertex_count();
+    let loop_ = validate_loop(topo, outer)?;
+    let b = loop_.len();
+    let mut on_outer = vec![false; n];
+    for &v in &loop_ {
+        on_outer[v as usize] = true;
+    }
+    let mut boundary_he = 0i64;
+    for h in 0..topo.half_edge_count() as u32 {
+        if topo.is_boundary_he(h) {
+            boundary_he += 1;
+        }
+    }
+    for v in 0..n as u32 {
+        if topo.is_isolated(v) {
+            return Err(ParamError::IsolatedVertex(v));
+        }
+        if topo.is_boundary_vertex(v) && !on_outer[v as usize] {
+            return Err(ParamError::OtherBoundary(v));
+        }
+    }
+    let f = topo.face_count() as i64;
+    let euler = n as i64 - (3 * f + boundary_he) / 2 + f;
+    if euler != 1 {
+        return Err(ParamError::NotADisk(euler));
+    }
+
+    // --- boundary: arc length, corners, sides -------------------------------------------------
+    let ear = |v: u32| topo.outgoing(v).count() == 1;
+    // Start at the first ear (so it becomes corner 0), else at the loop's first vertex.
+    let start = loop_.iter().position(|&v| ear(v)).unwrap_or(0);
+    let lp: Vec<u32> = (0..b).map(|i| loop_[(start + i) % b]).collect();
+    let mut s = vec![0.0; b + 1];
+    for i in 0..b {
+        let d = (positions[lp[(i + 1) % b] as usize] - positions[lp[i] as usize]).norm();
+        s[i + 1] = s[i] + d;
+    }
+    let total = s[b];
+    if !(total.is_finite() && total > 0.0) {
+        return Err(ParamError::DegenerateLoop);
+    }
+    let mut uv = vec![[0.0f64; 2]; n];
+    let mut corners = [lp[0]; 4];
+    const Q: [[f64; 2]; 5] = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]];
+    if b == 3 {
+        for i in 0..3 {
+            uv[lp[i] as usize] = Q[i];
+        }
+        corners = [lp[0], lp[1], lp[2], lp[2]];
+    } else {
+        // corner indices c[0] = 0 < c[1] < c[2] < c[3] < b, c[4] = b
+        let mut c = [0usize, 0, 0, 0, b];
+        for k in 1..4 {
+            let target = total * k as f64 / 4.0;
+            let lo = c[k - 1] + 1;
+            let hi = b - (4 - k); // leave room for the remaining corners
+            let nearest = |pred: &dyn Fn(usize) -> bool| {
+                (lo..=hi)
+                    .filter(|&i| pred(i))
+                    .min_by(|&i, &j| (s[i] - target).abs().total_cmp(&(s[j] - target).abs()).then(i.cmp(&j)))
+            };
+            let window = total / 8.0;
+            c[k] = nearest(&|i| ear(lp[i]) && (s[i] - target).abs() <= window)
+                .or_else(|| nearest(&|_| true))
+                .unwrap_or(lo);
+        }
+        for k in 0..4 {
+            corners[k] = lp[c[k]];
+            let (s0, s1) = (s[c[k]], s[c[k + 1]]);
+            let len = s1 - s0;
+            let cnt = (c[k + 1] - c[k]) as f64;
+            for i in c[k]..c[k + 1] {
+                let t = if len > 0.0 { (s[i] - s0) / len } else { (i - c[k]) as f64 / cnt };
+                let (a, e) = (Q[k], Q[k + 1]);
+                uv[lp[i] as usize] = [a[0] + t * (e[0] - a[0]), a[1] + t * (e[1] - a[1])];
+            }
+        }
+    }
+
+    // --- interior: mean-value weights ---------------------------------------------------------
+    let mut row_of = vec![u32::MAX; n];
+    let mut free = Vec::new();
+    for v in 0..n {
+        if !on_outer[v] {
+            row_of[v] = free.len() as u32;
+            free.push(v as u32);
+        }
+    }
+    let m = free.len();
+    let mut guarded = 0usize;
+    // (row, neighbour vertex, weight) before normalization
+    let mut ent: Vec<(u32, u32, f64)> = Vec::with_capacity(6 * topo.face_count());
+    let mut wsum = vec![0.0f64; m];
+    for tri in topo.faces() {
+        for ci in 0..3 {
+            let i = tri[ci];
+            let r = row_of[i as usize];
+            if r == u32::MAX {
+                continue;
+            }
+            let (j, k) = (tri[(ci + 1) % 3], tri[(ci + 2) % 3]);
+            let u = positions[j as usize] - positions[i as usize];
+            let v = positions[k as usize] - positions[i as usize];
+            let (lu, lv) = (u.norm(), v.norm());
+            if !(lu > 0.0 && lv > 0.0 && lu.is_finite() && lv.is_finite()) {
+                guarded += 1;
+                continue;
+            }
+            let den = lu * lv + u.dot(&v);
+            let num = u.cross(&v).norm();
+            let t = if den > num / TAN_HALF_MAX { num / den } else { TAN_HALF_MAX };
+            if !t.is_finite() {
+                guarded += 1;
+                continue;
+            }
+            for (nb, l) in [(j, lu), (k, lv)] {
+                let w = t / l;
+                if w > 0.0 && w.is_finite() {
+                    ent.push((r, nb, w));
+                    wsum[r as usize] += w;
+                }
+            }
+        }
+    }
+    // Fallback: uniform weights for rows that got nothing.
+    for (r, &v) in free.iter().enumerate() {
+        if wsum[r] > 0.0 {
+            continue;
+        }
+        guarded += 1;
+        for nb in topo.neighbors(v) {
+            ent.push((r as u32, nb, 1.0));
+            wsum[r] += 1.0;
+        }
+    }
+    if m > 0 {
+        let mut trip = Vec::with_capacity(ent.len() + m);
+        let mut rhs = vec![0.0; 2 * m];
+        for r in 0..m {
+            trip.push((r, r, 1.0));
+        }
+        for &(r, nb, w) in &ent {
+            let w = w / wsum[r as usize];
+            let c = row_of[nb as usize];
+            if c == u32::MAX {
+                let t = uv[nb as usize];
+                rhs[r as usize] += w * t[0];
+                rhs[m + r as usize] += w * t[1];
+            } else {
+                trip.push((r as usize, c as usize, -w));
+            }
+        }
+        let x = lu_solve(m, &trip, &rhs, 2)?;
+        for (r, &v) in free.iter().enumerate() {
+            uv[v as usize] = [x[r].clamp(0.0, 1.0), x[m + r].clamp(0.0, 1.0)];
+        }
+    }
+    Ok((uv, ParamStats { corners, guarded }))
+}
+
+/// Checks `outer` and returns it oriented along the boundary half-edges (surface on the left).
+fn validate_loop(topo: &Topology, outer: &[u32]) -> Result<Vec<u32>, ParamError> {
+    let n = topo.vertex_count();
+    let b = outer.len();
+    if b < 3 {
+        return Err(ParamError::LoopTooShort(b));
+    }
+    let mut seen = vec![false; n];
+    for &v in outer {
+        if v as usize >= n {
+            return Err(ParamError::VertexOutOfRange(v));
+        }
+        if std::mem::replace(&mut seen[v as usize], true) {
+            return Err(ParamError::RepeatedVertex(v));
+        }
+    }
+    // A manifold boundary vertex has exactly one outgoing boundary half-edge, stored first.
+    let boundary_next = |v: u32| -> Option<u32> {
+        if topo.is_boundary_vertex(v) { Some(topo.to(topo.vertex_half_edge(v))) } else { None }
+    };
+    let forward = boundary_next(outer[0]) == Some(outer[1]);
+    let lp: Vec<u32> = if forward { outer.to_vec() } else { outer.iter().rev().copied().collect() };
+    for i in 0..b {
+        let (a, c) = (lp[i], lp[(i + 1) % b]);
+        if boundary_next(a) != Some(c) {
+            let (a, c) = if forward { (a, c) } else { (c, a) };
+            return Err(ParamError::NotBoundaryEdge { a, b: c });
+        }
+    }
+    Ok(lp)
+}
+
+/// Counts `(flipped, degenerate)` triangles of a 2-D map: doubled signed area below
+/// `−tol` resp. within `±tol`, with `tol = 1e-14 · Σ|edge|²` (counter-clockwise = positive).
+pub fn uv_triangle_orientations(uv: &[[f64; 2]], faces: &[[u32; 3]]) -> (usize, usize) {
+    let mut flipped = 0;
+    let mut degenerate = 0;
+    for f in faces {
+        let [a, b, c] = f.map(|v| uv[v as usize]);
+        let (e1, e2) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+        let a2 = e1[0] * e2[1] - e1[1] * e2[0];
+        let l2 = e1[0] * e1[0] + e1[1] * e1[1] + e2[0] * e2[0] + e2[1] * e2[1] + (c[0] - b[0]).powi(2) + (c[1] - b[1]).powi(2);
+        let tol = 1e-14 * l2;
+        if !(a2.is_finite()) || a2.abs() <= tol {
+            degenerate += 1;
+        } else if a2 < 0.0 {
+            flipped += 1;
+        }
+    }
+    (flipped, degenerate)
+}
+
+/// Number of triangles that are not strictly positively oriented in `uv` (flipped or
+/// zero-area, see [`uv_triangle_orientations`]); 0 for a valid parameterization.
+pub fn flipped_triangles(uv: &[[f64; 2]], faces: &[[u32; 3]]) -> usize {
+    let (f, d) = uv_triangle_orientations(uv, faces);
+    f + d
+}
