@@ -166,15 +166,33 @@ impl<R: Read> Input<R> {
     /// the next call; `None` at end.
     /// A line longer than `max_len` is an error rather than an unbounded allocation.
     pub(crate) fn next_line(&mut self, max_len: usize) -> Result<Option<(usize, &[u8])>, MeshIoError> {
+        Ok(self.next_line_range(max_len)?.map(|(no, r)| (no, &self.buf[r])))
+    }
+
+    /// The next line that is not blank once a `comment` byte and what follows it are cut.
+    pub(crate) fn next_content_line(&mut self, max_len: usize, comment: u8) -> Result<Option<(usize, &[u8])>, MeshIoError> {
+        loop {
+            let Some((no, r)) = self.next_line_range(max_len)? else { return Ok(None) };
+            let line = &self.buf[r.clone()];
+            let cut = line.iter().position(|&b| b == comment).unwrap_or(line.len());
+            if !line[..cut].trim_ascii().is_empty() {
+                return Ok(Some((no, &self.buf[r.start..r.start + cut])));
+            }
+        }
+    }
+
+    fn next_line_range(&mut self, max_len: usize) -> Result<Option<(usize, std::ops::Range<usize>)>, MeshIoError> {
         let mut scanned = 0usize; // bytes after `pos` known to hold no '\n'
         loop {
             if let Some(i) = self.buf[self.pos + scanned..self.end].iter().position(|&b| b == b'\n') {
                 let start = self.pos;
-                let stop = self.pos + scanned + i;
+                let mut stop = self.pos + scanned + i;
                 self.pos = stop + 1;
                 self.line += 1;
-                let line = &self.buf[start..stop];
-                return Ok(Some((self.line, line.strip_suffix(b"\r").unwrap_or(line))));
+                if stop > start && self.buf[stop - 1] == b'\r' {
+                    stop -= 1;
+                }
+                return Ok(Some((self.line, start..stop)));
             }
             scanned = self.end - self.pos;
             if scanned > max_len {
@@ -186,10 +204,13 @@ impl<R: Read> Input<R> {
                 }
                 // Last line without a terminator.
                 let start = self.pos;
+                let mut stop = self.end;
                 self.pos = self.end;
                 self.line += 1;
-                let line = &self.buf[start..self.end];
-                return Ok(Some((self.line, line.strip_suffix(b"\r").unwrap_or(line))));
+                if self.buf[stop - 1] == b'\r' {
+                    stop -= 1;
+                }
+                return Ok(Some((self.line, start..stop)));
             }
         }
     }

@@ -228,7 +228,6 @@ pub fn write_path(mesh: &Mesh, path: &Path, format: Format, opts: &WriteOptions)
 
 /// Writes `mesh` in `format` to any writer (buffer it: writers issue many small writes).
 pub fn write_to<W: Write>(mesh: &Mesh, out: &mut W, format: Format, opts: &WriteOptions) -> Result<(), MeshIoError> {
-    check_writable(mesh, format)?;
     match format {
         Format::Ply => {
             let enc = if opts.binary { PlyEncoding::BinaryLittleEndian } else { PlyEncoding::Ascii };
