@@ -643,3 +643,63 @@ fn dijkstra_on_a_sphere_approximates_great_circles() {
         assert!(d[v] <= 1.12 * g + 0.05, "vertex {v}: {} vs geodesic {g}", d[v]);
     }
 }
+
+#[test]
+fn mean_value_map_uses_ear_vertices_as_corners() {
+    // A disk with two "ear" triangles glued onto opposite boundary edges: each ear vertex has a
+    // single face whose three vertices are all on the outer loop. Mapped onto a straight side
+    // it would be a zero-area triangle; as a corner it is fine.
+    let mut m = disk(6, 1.0);
+    let topo = m.topo();
+    let mut ears = Vec::new();
+    for target_angle in [0.3f64, 0.3 + PI] {
+        let h = (0..topo.half_edge_count() as u32)
+            .filter(|&h| topo.is_boundary_he(h))
+            .min_by(|&a, &b| {
+                let ang = |h: u32| {
+                    let p = m.positions[topo.from(h) as usize] + m.positions[topo.to(h) as usize];
+                    let d = p.y.atan2(p.x) - target_angle;
+                    d.sin().abs() + (1.0 - d.cos())
+                };
+                ang(a).total_cmp(&ang(b))
+            })
+            .unwrap();
+        let (a, b) = (topo.from(h), topo.to(h));
+        let mid = (m.positions[a as usize] + m.positions[b as usize]) * 0.5;
+        m.positions.push(mid * 1.15);
+        let e = (m.positions.len() - 1) as u32;
+        m.faces.push([b, a, e]);
+        ears.push(e);
+    }
+    let topo = m.topo();
+    let outer = boundary_loop(&topo);
+    let (uv, stats) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap();
+    for e in &ears {
+        assert!(stats.corners.contains(e), "ear {e} not a corner: {:?}", stats.corners);
+    }
+    assert_eq!(flipped_triangles(&uv, &m.faces), 0);
+}
+
+#[test]
+fn degenerate_geometry_does_not_break_the_map_or_frames() {
+    // collapse one interior vertex onto a neighbour: zero-length edge, zero-area faces
+    let mut m = grid(6, 6, 1.0, 1.0, 0.0, true);
+    let topo = m.topo();
+    let v = 3 * 7 + 3; // interior (3, 3)
+    m.positions[v] = m.positions[v + 1];
+    let outer = boundary_loop(&topo);
+    let (uv, _) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap();
+    assert!(uv.iter().all(|t| t.iter().all(|c| c.is_finite() && (0.0..=1.0).contains(c))));
+    let frames = tangent_frames(&m.positions, &topo, &uv);
+    assert!(frames.iter().all(|f| (f.determinant() - 1.0).abs() < 1e-9));
+    let d = laplacian_coordinates(&m.positions, &topo);
+    assert!(d.iter().all(|x| x.iter().all(|c| c.is_finite())));
+    let is_free: Vec<bool> = (0..m.positions.len() as u32).map(|v| !topo.is_boundary_vertex(v)).collect();
+    let sys = cotan_dirichlet_system(&m.positions, &topo, &is_free);
+    assert!(sys.guarded > 0);
+    // either a factorization or a clean error — never a panic
+    if let Ok(s) = sys.solver() {
+        let mut x = m.positions.clone();
+        let _ = sys.solve_into(&s, &d, &mut x);
+    }
+}
