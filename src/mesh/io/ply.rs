@@ -8,15 +8,22 @@
 //! would otherwise silently merge into a wrong record layout.
 //!
 //! The body is read by this module, not by `ply-rs-bw`'s payload reader. Measured with
-//! `examples/read_bench.rs` (1M triangles, 500k vertices, binary little endian, release,
-//! one core; figures in the commit that introduced this note and in the issue):
-//! the generic `PropertyAccess` path (`read_payload_for_element`, one struct per element,
-//! one `Vec` per face, a string match per property) is several times slower than the
-//! 200 MB/s target and its per-face `Vec` alone costs more memory than the whole mesh
-//! ([`read_with_ply_rs_payload`] keeps that path for the comparison and for differential
-//! tests). The hand-written body reader decodes each record straight into the mesh's
-//! columns from one 256 KiB buffer, so peak memory is the mesh itself plus that buffer.
-//! It also lets every error name the element and its byte offset or line.
+//! `examples/read_bench.rs` (release, one thread, file in the page cache; 999,698
+//! triangles, 501,264 vertices with `double` coordinates, 22.9 MiB in memory; best of 5):
+//!
+//! | file (size)                  | this reader | peak RSS  | ply-rs-bw `PropertyAccess` | peak RSS  |
+//! |------------------------------|-------------|-----------|----------------------------|-----------|
+//! | binary little endian (25 MB) | 472 MB/s    | 25.7 MiB  | 108 MB/s                   | 79.2 MiB  |
+//! | binary big endian (25 MB)    | 461 MB/s    | 25.7 MiB  | 116 MB/s                   | 79.2 MiB  |
+//! | ascii (52 MB)                | 179 MB/s    | 25.8 MiB  | 85 MB/s                    | 79.1 MiB  |
+//!
+//! (peak RSS includes a 2.4 MiB process baseline.) The generic path — one struct per
+//! element, a `Vec` per face, a string match per property — misses the 200 MB/s target and
+//! needs 3.3× the mesh's memory; [`read_with_ply_rs_payload`] keeps it for this comparison
+//! and for differential tests. The hand-written body reader decodes each record straight
+//! into the mesh's columns from one 256 KiB buffer and pre-sizes them from the header
+//! (capped by the bytes actually left), so peak memory is the mesh plus that buffer. It also
+//! lets every error name the element and its byte offset or line.
 //!
 //! # What is kept
 //! - `vertex`: `x y z` (any scalar type) become positions; every other *scalar* vertex
