@@ -1,1 +1,875 @@
 openapi: 3.1.0
+info:
+  title: meshmend service
+  version: 0.1.0
+  summary: Fill holes in 3D scan meshes, asynchronously.
+  description: |
+    Upload a mesh (PLY, OBJ, STL or OFF) with optional fill parameters; the service queues a
+    job, fills the holes with the same pipeline as `meshmend fill`, and keeps the result for
+    download in any of the four formats.
+
+    **Validation.** Uploads up to `MESHMEND_INLINE_VALIDATION_BYTES` (64 MiB by default) are
+    read and validated while the request is open, so a bad mesh is a 4xx answer to the
+    `POST`. Larger uploads are only checked for a known format at submission (so the
+    server's memory does not grow with the upload); they are read by the worker, and a bad
+    mesh then makes the job `failed` with the same problem object in `error` (no retry).
+    `input.validated` tells which case applies.
+
+    **Errors** are RFC 9457 `application/problem+json` objects. `type` is stable per kind
+    (`https://meshmend.dev/problems/{code}`); `code` repeats its last segment.
+
+    **Jobs** move `queued → running → succeeded | failed | canceled`. A running job whose
+    process dies is queued again once its lease expires and counts an attempt; after
+    `max_attempts` it fails with `attempts-exhausted`. Execution is at least once; the result
+    of the attempt that finishes is the one kept.
+  license:
+    name: MIT OR Apache-2.0
+servers:
+  - url: http://127.0.0.1:8080
+    description: Default `meshmend serve` address
+tags:
+  - name: jobs
+  - name: operations
+paths:
+  /v1/jobs:
+    post:
+      tags: [jobs]
+      operationId: submitJob
+      summary: Submit a mesh to fill
+      description: |
+        `multipart/form-data` with a `mesh` file part and an optional `params` part (JSON,
+        see `FillParams`). Send `params` first: it is validated before the mesh is stored. The
+        mesh is streamed to disk, never held in memory whole.
+      requestBody:
+        required: true
+        content:
+          multipart/form-data:
+            schema:
+              type: object
+              required: [mesh]
+              additionalProperties: false
+              properties:
+                params:
+                  $ref: '#/components/schemas/FillParams'
+                mesh:
+                  type: string
+                  contentMediaType: application/octet-stream
+                  description: The mesh file (PLY, OBJ, STL or OFF; the format is read from its content).
+            encoding:
+              params:
+                contentType: application/json
+              mesh:
+                contentType: application/octet-stream
+            examples:
+              squareHole:
+                summary: A 3×3 grid with its middle square missing (OFF)
+                value:
+                  params:
+                    mode: smooth
+                  mesh: "OFF\n16 16 0\n0 0 0\n1 0 0\n2 0 0\n3 0 0\n0 1 0\n1 1 0\n2 1 0\n3 1 0\n0 2 0\n1 2 0\n2 2 0\n3 2 0\n0 3 0\n1 3 0\n2 3 0\n3 3 0\n3 0 1 5\n3 0 5 4\n3 1 2 6\n3 1 6 5\n3 2 3 7\n3 2 7 6\n3 4 5 9\n3 4 9 8\n3 6 7 11\n3 6 11 10\n3 8 9 13\n3 8 13 12\n3 9 10 14\n3 9 14 13\n3 10 11 15\n3 10 15 14\n"
+      responses:
+        '202':
+          description: Accepted; poll the job at `Location`.
+          headers:
+            Location:
+              required: true
+              description: The job, `/v1/jobs/{id}`.
+              schema:
+                type: string
+            Retry-After:
+              description: Seconds before the first poll is worth it.
+              schema:
+                type: integer
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+              examples:
+                queued:
+                  $ref: '#/components/examples/QueuedJob'
+          links:
+            GetJob:
+              operationId: getJob
+              parameters:
+                id: $response.body#/id
+            GetResult:
+              operationId: getResult
+              parameters:
+                id: $response.body#/id
+            DeleteJob:
+              operationId: deleteJob
+              parameters:
+                id: $response.body#/id
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '413':
+          description: The upload is larger than `MESHMEND_MAX_UPLOAD_BYTES` (`upload-too-large`).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '415':
+          description: The `mesh` part is empty or not a PLY, OBJ, STL or OFF file (`unsupported-format`).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+              examples:
+                notAMesh:
+                  value:
+                    type: https://meshmend.dev/problems/unsupported-format
+                    title: Not a supported mesh file
+                    status: 415
+                    code: unsupported-format
+                    detail: the `mesh` part is not a PLY, OBJ, STL or OFF file (its first bytes match none of them)
+        '422':
+          description: |
+            Invalid parameters (`invalid-params`, with `field`), an unreadable or invalid mesh
+            (`invalid-mesh`: truncated, lying header counts, non-manifold, non-finite
+            coordinates, ...) or a mesh over `MESHMEND_MAX_VERTICES` (`mesh-too-large`).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+              examples:
+                badParams:
+                  value:
+                    type: https://meshmend.dev/problems/invalid-params
+                    title: Invalid fill parameters
+                    status: 422
+                    code: invalid-params
+                    field: smoothing.lambda
+                    detail: 'invalid parameter `smoothing.lambda`: must be in (0, 1], got 5'
+                truncated:
+                  value:
+                    type: https://meshmend.dev/problems/invalid-mesh
+                    title: Invalid mesh
+                    status: 422
+                    code: invalid-mesh
+                    detail: 'PLY: the input ends at line 40 while reading vertex 31 of 81 declared'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+    get:
+      tags: [jobs]
+      operationId: listJobs
+      summary: List jobs, newest first
+      parameters:
+        - name: state
+          in: query
+          required: false
+          schema:
+            $ref: '#/components/schemas/State'
+        - name: cursor
+          in: query
+          required: false
+          description: '`next_cursor` of the previous page (opaque).'
+          schema:
+            type: string
+            format: uuid
+        - name: limit
+          in: query
+          required: false
+          schema:
+            type: integer
+            minimum: 1
+            maximum: 100
+            default: 20
+      responses:
+        '200':
+          description: One page of jobs.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobList'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+  /v1/jobs/{id}:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getJob
+      summary: A job's state, progress, input summary, report and error
+      responses:
+        '200':
+          description: The job. While it is queued or running, `Retry-After` suggests the next poll.
+          headers:
+            Retry-After:
+              schema:
+                type: integer
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+              examples:
+                succeeded:
+                  $ref: '#/components/examples/SucceededJob'
+        '404':
+          $ref: '#/components/responses/NotFound'
+    delete:
+      tags: [jobs]
+      operationId: deleteJob
+      summary: Cancel a job and delete its files
+      description: |
+        A queued job is canceled at once (`200`). A running job is asked to stop (`202`,
+        `cancel_requested: true`); it becomes `canceled` at the pipeline's next check. Either
+        way its files are deleted. For a finished job the files (upload, result) are deleted
+        (`200`, `files_deleted: true`; the result then answers `410`). The job record stays,
+        so its final state can still be read.
+      responses:
+        '200':
+          description: Canceled, or the finished job's files deleted.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '202':
+          description: The running job was asked to stop.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Job'
+        '404':
+          $ref: '#/components/responses/NotFound'
+  /v1/jobs/{id}/result:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      tags: [jobs]
+      operationId: getResult
+      summary: Download the filled mesh
+      description: |
+        Streams the result in the format the job wrote (the input's, or `params.output.format`)
+        or in another with `format`. Conversions are made once and kept. `ETag` is strong;
+        `If-None-Match` answers `304`.
+      parameters:
+        - name: format
+          in: query
+          required: false
+          schema:
+            type: string
+            enum: [ply, obj, stl, off]
+        - name: If-None-Match
+          in: header
+          required: false
+          schema:
+            type: string
+      responses:
+        '200':
+          description: The mesh file.
+          headers:
+            ETag:
+              required: true
+              schema:
+                type: string
+            Content-Disposition:
+              required: true
+              description: '`attachment; filename="{input name}-filled.{ext}"`'
+              schema:
+                type: string
+          content:
+            application/octet-stream:
+              schema:
+                type: string
+                contentMediaType: application/octet-stream
+            model/stl:
+              schema:
+                type: string
+                contentMediaType: model/stl
+            model/obj:
+              schema:
+                type: string
+                contentMediaType: model/obj
+        '304':
+          description: Not modified (`If-None-Match` matched).
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '409':
+          description: 'The job has no result (`no-result`): it is queued, running, failed or canceled.'
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+        '410':
+          description: The result expired (`MESHMEND_RESULT_TTL_SECONDS`) or was deleted (`result-gone`).
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
+  /healthz:
+    get:
+      tags: [operations]
+      operationId: healthz
+      summary: Liveness (the process answers; no dependency is checked)
+      responses:
+        '200':
+          description: Alive.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Status'
+  /readyz:
+    get:
+      tags: [operations]
+      operationId: readyz
+      summary: Readiness (job store answers, blob storage writable, not shutting down)
+      responses:
+        '200':
+          description: Ready.
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Status'
+        '503':
+          $ref: '#/components/responses/Unavailable'
+  /metrics:
+    get:
+      tags: [operations]
+      operationId: metrics
+      summary: Prometheus metrics
+      description: |
+        `meshmend_jobs{state}`, `meshmend_queue_depth`, `meshmend_worker_busy`,
+        `meshmend_workers`, `meshmend_uploads_total{outcome}`, `meshmend_upload_bytes_total`,
+        `meshmend_upload_duration_seconds`, `meshmend_job_attempts_total{outcome}`,
+        `meshmend_job_duration_seconds`, `meshmend_stage_duration_seconds{stage}`,
+        `meshmend_http_requests_total{method,route,status}`.
+      responses:
+        '200':
+          description: Prometheus text exposition format 0.0.4.
+          content:
+            text/plain:
+              schema:
+                type: string
+  /openapi.yaml:
+    get:
+      tags: [operations]
+      operationId: openapi
+      summary: This document
+      responses:
+        '200':
+          description: The OpenAPI document.
+          content:
+            application/yaml: {}
+components:
+  parameters:
+    JobId:
+      name: id
+      in: path
+      required: true
+      description: Job id (a UUIDv7).
+      schema:
+        type: string
+        format: uuid
+  responses:
+    BadRequest:
+      description: 'A malformed request (`bad-request`): not multipart, missing `mesh` part, unknown part, bad query value.'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    NotFound:
+      description: No such job (`not-found`).
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+    Unavailable:
+      description: |
+        The queue is full (`queue-full`, `MESHMEND_MAX_QUEUE_DEPTH`), the server is shutting down
+        (`shutting-down`) or a dependency does not answer (`not-ready`). Retry after
+        `Retry-After` seconds.
+      headers:
+        Retry-After:
+          required: true
+          schema:
+            type: integer
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+  schemas:
+    State:
+      type: string
+      enum: [queued, running, succeeded, failed, canceled]
+    Status:
+      type: object
+      required: [status]
+      properties:
+        status:
+          type: string
+          enum: [ok, ready]
+    Problem:
+      type: object
+      description: RFC 9457 problem details.
+      required: [type, title, status, detail, code]
+      properties:
+        type:
+          type: string
+          format: uri
+        title:
+          type: string
+        status:
+          type: integer
+          minimum: 400
+          maximum: 599
+        detail:
+          type: string
+        code:
+          type: string
+          enum:
+            - bad-request
+            - invalid-params
+            - unsupported-format
+            - invalid-mesh
+            - mesh-too-large
+            - upload-too-large
+            - queue-full
+            - shutting-down
+            - not-ready
+            - not-found
+            - method-not-allowed
+            - no-result
+            - result-gone
+            - fill-failed
+            - attempts-exhausted
+            - internal
+        instance:
+          type: string
+        field:
+          type: string
+          description: The rejected parameter (`invalid-params`).
+        retry_after:
+          type: integer
+          minimum: 0
+    JobList:
+      type: object
+      required: [jobs, next_cursor]
+      properties:
+        jobs:
+          type: array
+          items:
+            $ref: '#/components/schemas/Job'
+        next_cursor:
+          type: [string, 'null']
+          description: Pass as `cursor` for the next page; `null` on the last page.
+    Job:
+      type: object
+      required:
+        - id
+        - state
+        - stage
+        - progress
+        - attempt
+        - max_attempts
+        - cancel_requested
+        - created_at
+        - updated_at
+        - started_at
+        - finished_at
+        - expires_at
+        - files_deleted
+        - timings
+        - params
+        - input
+        - report
+        - result
+        - error
+        - links
+      properties:
+        id:
+          type: string
+          format: uuid
+        state:
+          $ref: '#/components/schemas/State'
+        stage:
+          type: [string, 'null']
+          description: Pipeline stage while running (`load`, `select`, ..., `assemble`, `write`).
+        progress:
+          type: number
+          minimum: 0
+          maximum: 1
+          description: Approximate fraction done.
+        attempt:
+          type: integer
+          minimum: 0
+        max_attempts:
+          type: integer
+          minimum: 1
+        cancel_requested:
+          type: boolean
+        created_at:
+          type: string
+          format: date-time
+        updated_at:
+          type: string
+          format: date-time
+        started_at:
+          type: [string, 'null']
+          format: date-time
+        finished_at:
+          type: [string, 'null']
+          format: date-time
+        expires_at:
+          type: [string, 'null']
+          format: date-time
+          description: When a finished job's files are deleted.
+        files_deleted:
+          type: boolean
+        timings:
+          type: object
+          required: [queued_seconds, run_seconds, stages]
+          properties:
+            queued_seconds:
+              type: [number, 'null']
+            run_seconds:
+              type: [number, 'null']
+            stages:
+              type: [object, 'null']
+              description: Wall time per stage of the finished attempt, seconds.
+              additionalProperties:
+                type: number
+        params:
+          $ref: '#/components/schemas/FillParams'
+        input:
+          $ref: '#/components/schemas/InputSummary'
+        report:
+          anyOf:
+            - $ref: '#/components/schemas/FillReport'
+            - type: 'null'
+        result:
+          anyOf:
+            - $ref: '#/components/schemas/Result'
+            - type: 'null'
+        error:
+          anyOf:
+            - $ref: '#/components/schemas/Problem'
+            - type: 'null'
+        links:
+          type: object
+          required: [self]
+          properties:
+            self:
+              type: string
+    InputSummary:
+      type: object
+      required: [name, format, bytes, validated]
+      description: The upload; counts and loops once it has been read (`validated`).
+      properties:
+        name:
+          type: [string, 'null']
+        format:
+          type: string
+          enum: [ply, obj, stl, off]
+        bytes:
+          type: integer
+          minimum: 0
+        validated:
+          type: boolean
+        vertices:
+          type: integer
+        faces:
+          type: integer
+        area:
+          type: number
+        holes:
+          type: integer
+          description: Boundary loops that are holes (not outer boundaries).
+        loops:
+          type: array
+          items:
+            $ref: '#/components/schemas/BoundaryLoop'
+        warnings:
+          type: array
+          items:
+            type: string
+    BoundaryLoop:
+      type: object
+      required: [boundary_edges, perimeter, area, centroid, outer]
+      properties:
+        boundary_edges:
+          type: integer
+        perimeter:
+          type: number
+        area:
+          type: number
+        centroid:
+          type: array
+          items:
+            type: number
+          minItems: 3
+          maxItems: 3
+        outer:
+          type: boolean
+          description: The outer boundary of an open scan (never filled by `auto`).
+    FillReport:
+      type: object
+      required: [mode, loops, holes, warnings, seconds]
+      properties:
+        mode:
+          type: string
+          enum: [relief, smooth]
+        loops:
+          type: array
+          items:
+            $ref: '#/components/schemas/BoundaryLoop'
+        holes:
+          type: array
+          items:
+            $ref: '#/components/schemas/HoleReport'
+        warnings:
+          type: array
+          items:
+            type: string
+        seconds:
+          type: number
+    HoleReport:
+      type: object
+      required: [loop_index, boundary_edges, vertices_added, faces_added]
+      properties:
+        loop_index:
+          type: integer
+        boundary_edges:
+          type: integer
+        area:
+          type: number
+        offset_radius:
+          type: [number, 'null']
+        vertices_added:
+          type: integer
+        faces_added:
+          type: integer
+        stage_times:
+          type: array
+          items:
+            type: object
+            required: [stage, seconds]
+            properties:
+              stage:
+                type: string
+              seconds:
+                type: number
+        warnings:
+          type: array
+          items:
+            type: string
+    Result:
+      type: object
+      required: [href, format, bytes, formats]
+      properties:
+        href:
+          type: string
+        format:
+          type: string
+          enum: [ply, obj, stl, off]
+        bytes:
+          type: [integer, 'null']
+        formats:
+          type: array
+          items:
+            type: string
+            enum: [ply, obj, stl, off]
+    FillParams:
+      type: object
+      description: Fill parameters (DESIGN §3); every field optional, unknown fields rejected.
+      additionalProperties: false
+      properties:
+        mode:
+          type: string
+          enum: [relief, smooth]
+          default: relief
+        holes:
+          description: '`"auto"` (every loop not classified outer), or one selector object.'
+          default: auto
+          oneOf:
+            - type: string
+              const: auto
+            - type: object
+              additionalProperties: false
+              required: [near]
+              properties:
+                near:
+                  type: array
+                  minItems: 1
+                  items:
+                    type: array
+                    minItems: 3
+                    maxItems: 3
+                    items:
+                      type: number
+            - type: object
+              additionalProperties: false
+              required: [loops]
+              properties:
+                loops:
+                  type: array
+                  minItems: 1
+                  items:
+                    type: integer
+                    minimum: 0
+            - type: object
+              additionalProperties: false
+              required: [max_boundary_edges]
+              properties:
+                max_boundary_edges:
+                  type: integer
+                  minimum: 0
+        offset_radius:
+          type: [number, 'null']
+          exclusiveMinimum: 0
+          description: Geodesic radius of the exemplar ring; `null` picks it per hole.
+        smoothing:
+          type: object
+          additionalProperties: false
+          properties:
+            iterations:
+              type: integer
+              minimum: 0
+              maximum: 1000
+              default: 15
+            lambda:
+              type: number
+              exclusiveMinimum: 0
+              maximum: 1
+              default: 0.5
+            relax_iterations:
+              type: integer
+              minimum: 0
+              maximum: 100
+              default: 5
+        signature:
+          type: object
+          additionalProperties: false
+          properties:
+            size:
+              type: integer
+              enum: [3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31]
+              default: 11
+            k:
+              type: integer
+              minimum: 1
+              maximum: 16
+              default: 3
+            metric:
+              type: string
+              enum: [normal, curvature, mixed]
+              default: normal
+            weight:
+              type: number
+              minimum: 0
+              maximum: 1
+              default: 0.5
+        search:
+          type: string
+          enum: [fast, exact]
+          default: fast
+        output:
+          type: object
+          additionalProperties: false
+          properties:
+            format:
+              type: [string, 'null']
+              enum: [ply, obj, stl, off, null]
+              description: Result format; `null` keeps the input's.
+            binary:
+              type: boolean
+              default: true
+  examples:
+    QueuedJob:
+      value:
+        id: 0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e
+        state: queued
+        stage: null
+        progress: 0
+        attempt: 0
+        max_attempts: 3
+        cancel_requested: false
+        created_at: '2026-12-13T23:40:00.000Z'
+        updated_at: '2026-12-13T23:40:00.000Z'
+        started_at: null
+        finished_at: null
+        expires_at: null
+        files_deleted: false
+        timings: {queued_seconds: null, run_seconds: null, stages: null}
+        params:
+          mode: smooth
+          holes: auto
+          offset_radius: null
+          smoothing: {iterations: 15, lambda: 0.5, relax_iterations: 5}
+          signature: {size: 11, k: 3, metric: normal, weight: 0.5}
+          search: fast
+          output: {format: null, binary: true}
+        input:
+          name: scan-01.ply
+          format: ply
+          bytes: 48213
+          validated: true
+          vertices: 621
+          faces: 1102
+          area: 34.5
+          holes: 2
+          loops:
+            - {boundary_edges: 96, perimeter: 24.0, area: 36.0, centroid: [3.0, 3.0, 0.03], outer: true}
+            - {boundary_edges: 12, perimeter: 3.0, area: 0.56, centroid: [1.375, 1.375, 0.03], outer: false}
+          warnings: []
+        report: null
+        result: null
+        error: null
+        links: {self: /v1/jobs/0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e}
+    SucceededJob:
+      value:
+        id: 0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e
+        state: succeeded
+        stage: null
+        progress: 1
+        attempt: 1
+        max_attempts: 3
+        cancel_requested: false
+        created_at: '2026-12-13T23:40:00.000Z'
+        updated_at: '2026-12-13T23:40:02.120Z'
+        started_at: '2026-12-13T23:40:00.050Z'
+        finished_at: '2026-12-13T23:40:02.120Z'
+        expires_at: '2026-12-14T23:40:02.120Z'
+        files_deleted: false
+        timings:
+          queued_seconds: 0.05
+          run_seconds: 2.07
+          stages: {load: 0.02, select: 0.01, coarse_fill: 0.4, laplacian: 1.2, write: 0.03}
+        params:
+          mode: smooth
+          holes: auto
+          offset_radius: null
+          smoothing: {iterations: 15, lambda: 0.5, relax_iterations: 5}
+          signature: {size: 11, k: 3, metric: normal, weight: 0.5}
+          search: fast
+          output: {format: null, binary: true}
+        input:
+          name: scan-01.ply
+          format: ply
+          bytes: 48213
+          validated: true
+          vertices: 621
+          faces: 1102
+          area: 34.5
+          holes: 1
+          loops:
+            - {boundary_edges: 96, perimeter: 24.0, area: 36.0, centroid: [3.0, 3.0, 0.03], outer: true}
+            - {boundary_edges: 12, perimeter: 3.0, area: 0.56, centroid: [1.375, 1.375, 0.03], outer: false}
+          warnings: []
+        report:
+          mode: smooth
+          loops:
+            - {boundary_edges: 96, perimeter: 24.0, area: 36.0, centroid: [3.0, 3.0, 0.03], outer: true}
+            - {boundary_edges: 12, perimeter: 3.0, area: 0.56, centroid: [1.375, 1.375, 0.03], outer: false}
+          holes:
+            - {loop_index: 1, boundary_edges: 12, area: 0.56, offset_radius: null, vertices_added: 4, faces_added: 18, stage_times: [], warnings: []}
+          warnings: []
+          seconds: 1.9
+        result:
+          href: /v1/jobs/0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e/result
+          format: ply
+          bytes: 31877
+          formats: [ply, obj, stl, off]
+        error: null
+        links: {self: /v1/jobs/0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e}
