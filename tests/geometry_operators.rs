@@ -295,7 +295,7 @@ fn degenerate_triangles_are_guarded_not_fatal() {
         Vec3::new(0.5, 0.0, 0.0),        // on edge 0–1: triangle (0, 3, 1) below is zero-area
         Vec3::new(0.5, -1e-9, 0.0),      // sliver
     ];
-    let faces = vec![[0, 1, 2], [1, 0, 3], [0, 4, 1]];
+    let faces = [[0, 1, 2], [1, 0, 3], [0, 4, 1]];
     // faces 1 and 2 both use edge 1→0 … build them as separate meshes
     for f in [vec![faces[0], faces[1]], vec![faces[0], faces[2]]] {
         let topo = Topology::build(positions.len(), &f).unwrap();
@@ -702,4 +702,44 @@ fn degenerate_geometry_does_not_break_the_map_or_frames() {
         let mut x = m.positions.clone();
         let _ = sys.solve_into(&s, &d, &mut x);
     }
+}
+
+/// Timing probe on ≈ 68k vertices (run with `--ignored --nocapture`).
+#[test]
+#[ignore]
+fn perf_large_disk() {
+    let mut m = disk(150, 1.0);
+    for p in &mut m.positions {
+        p.z = 0.05 * (20.0 * p.x).sin() * (17.0 * p.y).cos();
+    }
+    let t0 = std::time::Instant::now();
+    let topo = m.topo();
+    let t1 = std::time::Instant::now();
+    let delta = laplacian_coordinates(&m.positions, &topo);
+    let t2 = std::time::Instant::now();
+    let is_free: Vec<bool> = (0..m.positions.len() as u32).map(|v| !topo.is_boundary_vertex(v)).collect();
+    let sys = cotan_dirichlet_system(&m.positions, &topo, &is_free);
+    let solver = sys.solver().unwrap();
+    let mut x = m.positions.clone();
+    sys.solve_into(&solver, &delta, &mut x).unwrap();
+    let t3 = std::time::Instant::now();
+    let uv = mean_value_unit_square(&m.positions, &topo, &boundary_loop(&topo)).unwrap();
+    let t4 = std::time::Instant::now();
+    let frames = tangent_frames(&m.positions, &topo, &uv);
+    let d = dijkstra(&m.positions, &topo, &boundary_loop(&topo), 0.3);
+    let t5 = std::time::Instant::now();
+    eprintln!(
+        "V={} topo {:?} δ {:?} dirichlet {:?} param {:?} frames+dijkstra {:?} ({} {})",
+        m.positions.len(),
+        t1 - t0,
+        t2 - t1,
+        t3 - t2,
+        t4 - t3,
+        t5 - t4,
+        frames.len(),
+        d.len()
+    );
+    assert_eq!(flipped_triangles(&uv, &m.faces), 0);
+    let err = x.iter().zip(&m.positions).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(err < 1e-8, "{err}");
 }

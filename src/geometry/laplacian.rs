@@ -272,9 +272,9 @@ pub fn cotan_dirichlet_system(
     let all_areas = vertex_areas(positions_for_weights, topo);
     let mut row_of = vec![u32::MAX; n];
     let mut free_vertices = Vec::new();
-    for v in 0..n {
+    for (v, row) in row_of.iter_mut().enumerate() {
         if is_free.get(v).copied().unwrap_or(false) {
-            row_of[v] = free_vertices.len() as u32;
+            *row = free_vertices.len() as u32;
             free_vertices.push(v as u32);
         }
     }
