@@ -430,3 +430,66 @@ async fn finished_results_expire() {
     api.assert_no_5xx();
     srv.stop().await;
 }
+
+/// Uploads above the inline-validation size are only sniffed at submission; the worker reads
+/// them, records the input summary, and fails a bad one with the reason (no retry).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_uploads_are_validated_by_the_worker() {
+    let srv = InProcess::start(|a| a.inline_validation_bytes = 0).await;
+    let api = Api::new(&srv.base);
+    let mesh = grid_with_holes(10, &[(3, 3, 2)]);
+    let r = api.submit(to_ply(&mesh), "late.ply", Some(SMOOTH)).await;
+    assert_eq!(r.status, 202);
+    let job = r.json();
+    assert_eq!(job["input"]["validated"], false);
+    let id = job["id"].as_str().unwrap().to_string();
+    let done = api.wait_terminal(&id).await;
+    assert_eq!(done["state"], "succeeded", "{done:#}");
+    assert_eq!(done["input"]["validated"], true);
+    assert_eq!(done["input"]["holes"], 1);
+
+    // Not a mesh at all is still caught at submission (format sniffing).
+    api.submit(b"garbage".to_vec(), "g.ply", None).await.assert_problem(415, "unsupported-format");
+    // A truncated PLY passes the sniff; the worker fails the job with the reason.
+    let full = to_ply(&mesh);
+    let cut = full[..full.len() * 2 / 3].to_vec();
+    let r = api.submit(cut, "cut.ply", Some(SMOOTH)).await;
+    assert_eq!(r.status, 202);
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let done = api.wait_terminal(&id).await;
+    assert_eq!(done["state"], "failed", "{done:#}");
+    assert_eq!(done["attempt"], 1, "a bad mesh is not retried");
+    assert_eq!(done["error"]["code"], "invalid-mesh", "{done:#}");
+    assert_eq!(done["error"]["status"], 422);
+    api.get(&format!("/v1/jobs/{id}/result")).await.assert_problem(409, "no-result");
+    assert!(!blob_dir(srv.dir.path(), &id).exists(), "a failed job's files are deleted");
+    api.assert_no_5xx();
+    srv.stop().await;
+}
+
+/// With one attempt allowed, a crash mid-job fails the job with `attempts-exhausted` once
+/// its lease expires: it never stays `running` forever.
+#[test]
+fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("MESHMEND_LEASE_SECONDS", "1"), ("MESHMEND_MAX_ATTEMPTS", "1"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000")];
+    let server = ChildServer::start(dir.path(), &env);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let id = rt.block_on(async {
+        let api = Api::new(&server.base);
+        let r = api.submit(to_ply(&holes_grid()), "x.ply", Some(SMOOTH)).await;
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        api.poll_until(&id, "running", |j| j["state"] == "running").await;
+        id
+    });
+    server.kill9();
+    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "1")]);
+    rt.block_on(async {
+        let api = Api::new(&server.base);
+        let j = api.wait_terminal(&id).await;
+        assert_eq!(j["state"], "failed", "{j:#}");
+        assert_eq!(j["error"]["code"], "attempts-exhausted", "{j:#}");
+        assert!(j["error"]["detail"].as_str().unwrap().contains("lease expired"));
+        api.assert_no_5xx();
+    });
+}
