@@ -568,7 +568,7 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
             }
             (Role::Other, Some(rec)) => {
                 let off = input.offset();
-                if !input.skip(e.count * rec as u64)? {
+                if !input.skip(e.count.saturating_mul(rec as u64))? {
                     return Err(truncated(e, (input.offset() - off) / rec as u64, Location::Byte(input.offset())));
                 }
             }

@@ -1,0 +1,25 @@
+//! Shared by the fuzz targets: read the input as `format` (known size and streaming), and
+//! when it reads, check that write → read → write is byte-identical.
+
+use meshmend::mesh::io::{self, Format, ReadLimits, WriteOptions};
+
+pub fn check(data: &[u8], format: Format) {
+    // Small limits keep each run fast; the limit checks themselves are exercised too.
+    let limits = ReadLimits { max_vertices: 200_000, max_faces: 400_000 };
+    let sized = io::read_bytes(data, Some(format), &limits);
+    let streamed = io::read_from(data, Some(format), &limits);
+    let _ = io::read_bytes(data, None, &limits);
+    match (&sized, &streamed) {
+        (Ok(a), Ok(b)) => assert_eq!(a, b, "sized and streamed reads differ"),
+        // The sized reader may refuse earlier (header counts against the file size).
+        (Err(_), _) | (_, Err(_)) => {}
+    }
+    let Ok(mesh) = sized else { return };
+    for binary in [true, false] {
+        let opts = WriteOptions { binary };
+        let first = io::write_bytes(&mesh, format, &opts).expect("a mesh we read must be writable");
+        let back = io::read_bytes(&first, Some(format), &limits).expect("our own output must read");
+        let second = io::write_bytes(&back, format, &opts).expect("second write");
+        assert!(first == second, "write → read → write differs ({format}, binary={binary})");
+    }
+}
