@@ -166,6 +166,16 @@ fn ply_vertex_index_name_any_list_types_and_polygons() {
 }
 
 #[test]
+fn ply_header_quirks() {
+    // A Latin-1 comment, CRLF line ends, type aliases, obj_info, an unused empty element.
+    let text = b"ply\r\nformat ascii 1.0\r\ncomment scanned in M\xfcnchen\r\nobj_info scanner v2\r\nelement vertex 3\r\nproperty float32 x\r\nproperty float32 y\r\nproperty float64 z\r\nproperty uint8 red\r\nelement material 0\r\nproperty uchar ambient\r\nelement face 1\r\nproperty list uint8 int32 vertex_indices\r\nend_header\r\n0 0 0 1\r\n1 0 0 2\r\n0 1 0 3\r\n3 0 1 2\r\n";
+    let m = read_bytes(text, None, &limits()).unwrap();
+    assert_eq!(m.faces, vec![[0, 1, 2]]);
+    assert_eq!(m.vertex_props[0].kind, ScalarKind::U8);
+    assert_eq!(m.vertex_props[0].values, [1.0, 2.0, 3.0]);
+}
+
+#[test]
 fn ply_fast_reader_agrees_with_ply_rs_payload_reader() {
     let mesh = with_props(grid(9, 4));
     for enc in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian, PlyEncoding::BinaryBigEndian] {

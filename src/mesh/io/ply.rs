@@ -173,8 +173,14 @@ fn read_header<R: Read>(input: &mut Input<R>) -> Result<Header, MeshIoError> {
         if no == 1 && line.trim_ascii_end() != b"ply" {
             return Err(header_err(Some(1), "not a PLY file: the first line is not 'ply'"));
         }
+        let start = bytes.len();
         bytes.extend_from_slice(line);
         bytes.push(b'\n');
+        // Comments are dropped anyway; a Latin-1 byte in one must not fail ply-rs-bw's
+        // UTF-8 line reader.
+        if line.starts_with(b"comment") || line.starts_with(b"obj_info") {
+            bytes[start..].iter_mut().filter(|b| !b.is_ascii()).for_each(|b| *b = b'?');
+        }
         if bytes.len() > MAX_HEADER_BYTES {
             return Err(header_err(Some(no), format!("the header is longer than {MAX_HEADER_BYTES} bytes")));
         }
