@@ -227,7 +227,16 @@ fn obj_keeps_per_vertex_attributes_and_drops_seams() {
 
 #[test]
 fn obj_round_trip_keeps_positions_bit_exact() {
-    let mesh = with_props(grid(6, 6));
+    let mut mesh = with_props(grid(6, 6));
+    // Normals and texture coordinates, and an unreferenced vertex that must keep its own.
+    let n = mesh.positions.len() + 1;
+    mesh.positions.push(Vec3::new(9.0, 9.0, 9.0));
+    for p in &mut mesh.vertex_props {
+        p.values.push(0.0);
+    }
+    for (name, f) in [("nx", 0.25), ("ny", -0.5), ("nz", 0.75), ("s", 0.125), ("t", 0.875)] {
+        mesh.vertex_props.push(VertexProperty { name: name.into(), kind: ScalarKind::F32, values: (0..n).map(|i| f * i as f64).collect() });
+    }
     let back = assert_stable(&mesh, Format::Obj, false);
     assert_eq!(bits(&back), bits(&mesh));
     assert_eq!(back.faces, mesh.faces);

@@ -85,6 +85,11 @@ impl Mapping {
         if self.missing || self.of_vertex.contains(&CONFLICT) {
             return None;
         }
+        // One attribute per vertex referenced as `v/v/v` (what our writer emits): keep all,
+        // including those of vertices no face uses.
+        if values.len() == nv && self.of_vertex.iter().enumerate().all(|(v, &a)| a == UNSET || a as usize == v) {
+            return Some(values.to_vec());
+        }
         Some(
             (0..nv)
                 .map(|v| match self.of_vertex.get(v) {
