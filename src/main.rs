@@ -33,6 +33,25 @@ enum Command {
         #[arg(long)]
         ascii: bool,
     },
+    /// Fill the holes of a mesh.
+    Fill {
+        input: PathBuf,
+        /// Output file; its extension picks the format unless the params say otherwise.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// `relief` (default) continues the surrounding relief; `smooth` is the Liepa fill alone.
+        #[arg(long)]
+        mode: Option<String>,
+        /// JSON parameters (DESIGN §3); unknown fields are rejected.
+        #[arg(long)]
+        params: Option<PathBuf>,
+        /// Print the per-hole report as JSON on stdout.
+        #[arg(long)]
+        report: bool,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Run the HTTP service.
     Serve(meshmend::service::ServeArgs),
 }
@@ -42,6 +61,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Holes { file, json } => cmd_holes(&file, json),
         Command::Convert { input, output, ascii } => cmd_convert(&input, &output, ascii),
+        Command::Fill { input, output, mode, params, report, quiet } => {
+            cmd_fill(&input, &output, mode.as_deref(), params.as_deref(), report, quiet)
+        }
         Command::Serve(args) => meshmend::service::serve(args),
     };
     match result {
@@ -86,4 +108,92 @@ fn cmd_convert(input: &PathBuf, output: &PathBuf, ascii: bool) -> Result<(), Str
     let mesh = io::read_path(input, &ReadLimits::default()).map_err(|e| format!("{}: {e}", input.display()))?;
     let format = io::Format::from_path(output).ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?;
     io::write_path(&mesh, output, format, &WriteOptions { binary: !ascii }).map_err(|e| format!("{}: {e}", output.display()))
+}
+
+/// Progress bar on a terminal (indicatif hides itself when stderr is not a terminal).
+struct BarControl {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl meshmend::fill::Control for BarControl {
+    fn progress(&self, stage: meshmend::fill::Stage, fraction: f64) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(stage.name());
+            bar.set_position((fraction.clamp(0.0, 1.0) * 1000.0) as u64);
+        }
+    }
+}
+
+fn cmd_fill(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    mode: Option<&str>,
+    params_path: Option<&std::path::Path>,
+    print_report: bool,
+    quiet: bool,
+) -> Result<(), String> {
+    use meshmend::fill::{FillParams, fill_holes, params::Mode};
+    let mut params = match params_path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+            FillParams::from_json(&text).map_err(|e| format!("{}: {e}", p.display()))?
+        }
+        None => FillParams::default(),
+    };
+    if let Some(m) = mode {
+        params.mode = match m {
+            "relief" => Mode::Relief,
+            "smooth" => Mode::Smooth,
+            other => return Err(format!("--mode: expected `relief` or `smooth`, got `{other}`")),
+        };
+    }
+    let format = match params.output.format {
+        Some(f) => f,
+        None => io::Format::from_path(output)
+            .ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?,
+    };
+    let t_read = std::time::Instant::now();
+    let mesh = io::read_path(input, &ReadLimits::default()).map_err(|e| format!("{}: {e}", input.display()))?;
+    let prepared = validate::prepare(mesh).map_err(|e| format!("{}: {e}", input.display()))?;
+    let read_s = t_read.elapsed().as_secs_f64();
+    let bar = if quiet {
+        None
+    } else {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {msg:12} [{bar:40}] {percent:>3}% {elapsed}")
+                .expect("valid template"),
+        );
+        Some(b)
+    };
+    let ctl = BarControl { bar };
+    let outcome = fill_holes(&prepared, &params, &ctl).map_err(|e| format!("{}: {e}", input.display()))?;
+    if let Some(b) = &ctl.bar {
+        b.finish_and_clear();
+    }
+    let t_write = std::time::Instant::now();
+    io::write_path(&outcome.mesh, output, format, &WriteOptions { binary: params.output.binary })
+        .map_err(|e| format!("{}: {e}", output.display()))?;
+    let write_s = t_write.elapsed().as_secs_f64();
+    let r = &outcome.report;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    for h in &r.holes {
+        let stages: Vec<String> = h.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
+        eprintln!(
+            "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}",
+            h.loop_index, h.boundary_edges, h.vertices_added, h.faces_added, stages.join(", ")
+        );
+        for w in &h.warnings {
+            eprintln!("  warning: {w}");
+        }
+    }
+    eprintln!("filled {} hole(s) in {:.3}s (read {:.3}s, write {:.3}s)", r.holes.len(), r.seconds, read_s, write_s);
+    // The benchmark harness reads the in-library fill time from this line.
+    println!("PEER_INFO {}", serde_json::json!({ "fill_s": r.seconds }));
+    if print_report {
+        println!("{}", serde_json::to_string_pretty(r).expect("serializable"));
+    }
+    Ok(())
 }

@@ -1,8 +1,20 @@
 //! The hole-filling pipeline (DESIGN §2), one step per file; [`fill_holes`] orchestrates.
 
+pub mod fair;
 pub mod params;
+pub mod refine;
+pub mod select;
+pub mod smooth_fill;
+pub mod triangulate;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
 use serde::Serialize;
+
+use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use smooth_fill::{HolePatch, SmoothFillParams, smooth_fill};
 
 use crate::mesh::holes::BoundaryLoop;
 use crate::mesh::validate::Prepared;
@@ -109,12 +121,95 @@ pub struct FillOutcome {
 }
 
 /// Fills the selected holes of a validated mesh. Original vertices and faces are copied
-/// unchanged and in order; new ones are appended (DESIGN §2.9).
+/// unchanged and in order; new ones are appended (DESIGN §2.9). Holes are filled in parallel;
+/// the output does not depend on the number of threads.
 pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
+    let start = Instant::now();
     params.validate()?;
-    if ctl.is_canceled() {
-        return Err(FillError::Canceled);
+    let mesh = &input.mesh;
+    let topo = &input.topology;
+    let mut warnings = input.warnings.clone();
+    let mut loops = boundary_loops(mesh, topo);
+    classify_outer(&mut loops, mesh.area(), DEFAULT_OUTER_AREA_FRACTION);
+    for (i, l) in loops.iter().enumerate() {
+        if l.outer {
+            warnings.push(format!("loop {i} ({} edges) is an outer boundary and is left open", l.boundary_edges));
+        }
     }
-    let _ = input;
-    Err(FillError::Selection("not implemented yet".into()))
+    let selected = select::select_holes(&loops, &params.holes, &mesh.positions).map_err(FillError::Selection)?;
+    for &i in &selected {
+        if loops[i].outer {
+            warnings.push(format!("loop {i} is classified as outer but was selected explicitly: filling it"));
+        }
+    }
+    ctl.progress(Stage::Select, 0.0);
+    check_canceled(ctl)?;
+
+    let done = AtomicUsize::new(0);
+    let total = selected.len().max(1);
+    let smooth_params = SmoothFillParams::default();
+    let patches: Vec<Result<HolePatch, FillError>> = selected
+        .par_iter()
+        .map(|&li| {
+            check_canceled(ctl)?;
+            let l = &loops[li];
+            let patch = match params.mode {
+                params::Mode::Smooth | params::Mode::Relief => {
+                    smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params)
+                        .map_err(|e| FillError::Hole { hole: li, reason: e.to_string() })?
+                }
+            };
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            ctl.progress(Stage::CoarseFill, k as f64 / total as f64);
+            Ok(patch)
+        })
+        .collect();
+
+    ctl.progress(Stage::Assemble, 1.0);
+    let mut out = mesh.clone();
+    let mut holes = Vec::with_capacity(selected.len());
+    for (&li, patch) in selected.iter().zip(patches) {
+        let patch = patch?;
+        let l = &loops[li];
+        let offset = out.positions.len() as u32;
+        for &p in &patch.new_positions {
+            // Interpolation weights matter only when there are extra properties to carry.
+            let weights =
+                if mesh.vertex_props.is_empty() { Vec::new() } else { nearest_loop_weights(&mesh.positions, &l.vertices, p) };
+            out.push_interpolated_vertex(p, &weights);
+        }
+        let remap = |v: u32| if v >= patch.base { offset + (v - patch.base) } else { v };
+        out.faces.extend(patch.faces.iter().map(|f| f.map(remap)));
+        holes.push(HoleReport {
+            loop_index: li,
+            boundary_edges: l.boundary_edges,
+            area: l.area,
+            offset_radius: None,
+            vertices_added: patch.new_positions.len(),
+            faces_added: patch.faces.len(),
+            stage_times: patch.stage_times,
+            warnings: patch.warnings,
+        });
+    }
+    let report = FillReport { mode: params.mode, loops, holes, warnings, seconds: start.elapsed().as_secs_f64() };
+    Ok(FillOutcome { mesh: out, report })
+}
+
+fn check_canceled(ctl: &dyn Control) -> Result<(), FillError> {
+    if ctl.is_canceled() { Err(FillError::Canceled) } else { Ok(()) }
+}
+
+/// Inverse-squared-distance weights of the (up to) four loop vertices nearest to `p`, used to
+/// interpolate extra vertex properties (colour, confidence, …) onto a new vertex.
+fn nearest_loop_weights(positions: &[crate::mesh::Vec3], loop_vertices: &[u32], p: crate::mesh::Vec3) -> Vec<(u32, f64)> {
+    let mut best: Vec<(f64, u32)> = Vec::with_capacity(5);
+    for &v in loop_vertices {
+        let d = (positions[v as usize] - p).norm_squared();
+        if best.len() < 4 || d < best[best.len() - 1].0 {
+            let at = best.partition_point(|&(e, u)| (e, u) < (d, v));
+            best.insert(at, (d, v));
+            best.truncate(4);
+        }
+    }
+    best.into_iter().map(|(d, v)| (v, 1.0 / d.max(1e-300))).collect()
 }

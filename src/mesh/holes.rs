@@ -72,12 +72,16 @@ fn describe_loop(mesh: &Mesh, vertices: Vec<u32>, half_edges: Vec<u32>) -> Bound
     }
 }
 
-/// Marks loops whose fan area exceeds `fraction` of the mesh area as outer boundaries.
-/// Returns how many were marked.
+/// Marks outer boundaries (DESIGN §2.1, refined): the loop with the largest fan area is outer
+/// when that area exceeds `fraction` of the mesh area (the rim of an open patch encloses the
+/// whole patch); any other loop only when its fan area exceeds the whole mesh area (a second
+/// rim, e.g. of a short open tube). This keeps a large hole in a patch a hole, which the plain
+/// "fraction of the mesh area" rule would call outer. Returns how many loops were marked.
 pub fn classify_outer(loops: &mut [BoundaryLoop], mesh_area: f64, fraction: f64) -> usize {
+    let largest = (0..loops.len()).max_by(|&a, &b| loops[a].area.total_cmp(&loops[b].area).then(b.cmp(&a)));
     let mut count = 0;
-    for l in loops.iter_mut() {
-        l.outer = l.area > fraction * mesh_area;
+    for (i, l) in loops.iter_mut().enumerate() {
+        l.outer = if Some(i) == largest { l.area > fraction * mesh_area } else { l.area > mesh_area };
         count += l.outer as usize;
     }
     count

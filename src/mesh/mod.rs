@@ -1,6 +1,7 @@
 //! Mesh data: indexed triangles with f64 positions and per-vertex extra properties, plus
 //! I/O ([`io`]), half-edge topology ([`topology`]) and boundary loops ([`holes`]).
 
+pub mod generate;
 pub mod holes;
 pub mod io;
 pub mod topology;

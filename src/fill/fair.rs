@@ -1,0 +1,111 @@
+//! Fairing of a hole patch (DESIGN §2.4 step 3): the new vertices solve Δ²x = 0 with the loop
+//! and the ring of original vertices around it fixed, which makes the patch meet the surface
+//! with tangent continuity. One sparse SPD solve (three right-hand sides).
+//!
+//! Discretization: minimize `Σ_k |(Lc·x)_k|² / A_k` over the free positions, where `Lc` is the
+//! symmetric cotangent matrix and `A_k` the barycentric area, for every vertex `k` that is free
+//! or adjacent to a free vertex. Its normal equations `(Lcᵀ A⁻¹ Lc)[I,I] x_I = −(Lcᵀ A⁻¹ Lc)[I,F] x_F`
+//! are the discrete bi-Laplace equation, symmetric positive definite once the loop is fixed.
+
+use crate::geometry::laplacian::{cotan_weights, vertex_areas};
+use crate::geometry::sparse::SpdSolver;
+use crate::mesh::topology::Topology;
+use crate::mesh::Vec3;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FairError {
+    #[error("fairing system: {0}")]
+    Solve(String),
+    #[error("fairing patch topology: {0}")]
+    Topology(#[from] crate::mesh::topology::TopologyError),
+}
+
+/// Moves the vertices with `free[v]` to the fair surface spanned by the others.
+/// `positions` are local to the patch mesh `faces` (which must include every face incident to
+/// a vertex adjacent to a free vertex, so that those Laplacians are complete).
+/// Returns the number of degenerate triangles the cotangent weights had to guard.
+pub fn fair_patch(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> Result<usize, FairError> {
+    let topo = Topology::build(positions.len(), faces)?;
+    let (hw, guarded) = cotan_weights(positions, &topo);
+    let areas = vertex_areas(positions, &topo);
+    let n = positions.len();
+    let mut free_index = vec![u32::MAX; n];
+    let mut nfree = 0usize;
+    for v in 0..n {
+        if free[v] {
+            free_index[v] = nfree as u32;
+            nfree += 1;
+        }
+    }
+    if nfree == 0 {
+        return Ok(guarded);
+    }
+    // Rows of Lc for the vertices whose Laplacian enters the energy.
+    let mut in_energy = vec![false; n];
+    for v in 0..n as u32 {
+        if free[v as usize] {
+            in_energy[v as usize] = true;
+            for u in topo.neighbors(v) {
+                in_energy[u as usize] = true;
+            }
+        }
+    }
+    let mean_area = areas.iter().sum::<f64>() / n as f64;
+    let mut triplets: Vec<(usize, usize, f64)> = Vec::with_capacity(nfree * 25);
+    let mut rhs = vec![Vec3::zeros(); nfree];
+    let mut row: Vec<(u32, f64)> = Vec::with_capacity(16);
+    for k in 0..n as u32 {
+        if !in_energy[k as usize] {
+            continue;
+        }
+        row.clear();
+        let mut diag = 0.0;
+        row.push((k, 0.0));
+        for h in topo.outgoing(k) {
+            let j = topo.to(h);
+            let o = topo.opposite(h);
+            let w = hw[h as usize] + if o == crate::mesh::topology::NONE { 0.0 } else { hw[o as usize] };
+            row.push((j, -w));
+            diag += w;
+        }
+        if topo.is_boundary_vertex(k) {
+            // the last spoke of a boundary fan (incoming boundary edge) has no outgoing h
+            let last = topo.outgoing(k).last().expect("boundary vertex has faces");
+            let j = topo.from(topo.prev(last));
+            let w = hw[topo.prev(last) as usize];
+            row.push((j, -w));
+            diag += w;
+        }
+        row[0].1 = diag;
+        let inv_a = 1.0 / areas[k as usize].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
+        // fixed part of this row's Laplacian
+        let mut fixed = Vec3::zeros();
+        for &(j, l) in &row {
+            if !free[j as usize] {
+                fixed += positions[j as usize] * l;
+            }
+        }
+        for &(i, li) in &row {
+            let fi = free_index[i as usize];
+            if fi == u32::MAX {
+                continue;
+            }
+            rhs[fi as usize] -= fixed * (li * inv_a);
+            for &(j, lj) in &row {
+                let fj = free_index[j as usize];
+                if fj != u32::MAX && fj <= fi {
+                    triplets.push((fi as usize, fj as usize, li * lj * inv_a));
+                }
+            }
+        }
+    }
+    let solver = SpdSolver::new(nfree, &triplets).map_err(|e| FairError::Solve(e.to_string()))?;
+    let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
+    for v in 0..n {
+        let fi = free_index[v];
+        if fi != u32::MAX {
+            positions[v] = x[fi as usize];
+        }
+    }
+    Ok(guarded)
+}

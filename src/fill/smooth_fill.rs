@@ -1,0 +1,124 @@
+//! The smooth fill of one hole (DESIGN §2.4): triangulate, refine, fair.
+
+use std::time::Instant;
+
+use super::fair::{FairError, fair_patch};
+use super::refine::{Patch, RefineParams, refine_patch};
+use super::triangulate::{TriangulateParams, triangulate_hole};
+use super::StageTime;
+use crate::mesh::topology::Topology;
+use crate::mesh::Vec3;
+
+/// Parameters of the smooth fill.
+#[derive(Clone, Debug, Default)]
+pub struct SmoothFillParams {
+    pub triangulate: TriangulateParams,
+    pub refine: RefineParams,
+}
+
+/// A hole's new geometry. Face indices below `base` name original vertices; an index `i ≥
+/// base` names `new_positions[i − base]`, where `base` is the vertex count of the mesh the
+/// patch was made for.
+#[derive(Clone, Debug, Default)]
+pub struct HolePatch {
+    pub base: u32,
+    pub new_positions: Vec<Vec3>,
+    pub faces: Vec<[u32; 3]>,
+    /// For each new vertex, loop vertices and weights to interpolate extra properties from.
+    pub stage_times: Vec<StageTime>,
+    pub warnings: Vec<String>,
+}
+
+/// Unit normal of face `f` (zero for a degenerate face).
+pub(crate) fn face_unit_normal(positions: &[Vec3], face: [u32; 3]) -> Vec3 {
+    let [a, b, c] = face.map(|v| positions[v as usize]);
+    let n = (b - a).cross(&(c - a));
+    let l = n.norm();
+    if l > 0.0 { n / l } else { Vec3::zeros() }
+}
+
+/// Fills the loop `loop_vertices` (with its boundary half-edges `loop_half_edges`, surface on
+/// the left) of the mesh `(positions, topo)` smoothly.
+pub fn smooth_fill(
+    positions: &[Vec3],
+    topo: &Topology,
+    loop_vertices: &[u32],
+    loop_half_edges: &[u32],
+    params: &SmoothFillParams,
+) -> Result<HolePatch, FairError> {
+    let n = loop_vertices.len();
+    let base = positions.len() as u32;
+    let faces = topo.faces();
+    let mut times = Vec::new();
+    let mut warnings = Vec::new();
+
+    let t0 = Instant::now();
+    let pts: Vec<Vec3> = loop_vertices.iter().map(|&v| positions[v as usize]).collect();
+    let edge_normals: Vec<Vec3> =
+        loop_half_edges.iter().map(|&h| face_unit_normal(positions, faces[topo.face_of(h) as usize])).collect();
+    let vertex_normals: Vec<Vec3> = loop_vertices
+        .iter()
+        .map(|&v| {
+            let s: Vec3 = topo.vertex_faces(v).map(|f| {
+                let [a, b, c] = faces[f as usize].map(|i| positions[i as usize]);
+                (b - a).cross(&(c - a))
+            }).sum();
+            let l = s.norm();
+            if l > 0.0 { s / l } else { s }
+        })
+        .collect();
+    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &params.triangulate);
+    if tri.splits > 0 {
+        warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
+    }
+    times.push(StageTime { stage: "triangulate", seconds: t0.elapsed().as_secs_f64() });
+
+    let t1 = Instant::now();
+    let mean_edge = (0..n).map(|i| (pts[(i + 1) % n] - pts[i]).norm()).sum::<f64>() / n as f64;
+    let mut sigma: Vec<f64> =
+        (0..n).map(|i| 0.5 * ((pts[(i + 1) % n] - pts[i]).norm() + (pts[i] - pts[(i + n - 1) % n]).norm())).collect();
+    sigma.extend(std::iter::repeat_n(mean_edge, tri.extra_points.len()));
+    let mut patch_positions = pts.clone();
+    patch_positions.extend_from_slice(&tri.extra_points);
+    let mut patch = Patch { positions: patch_positions, sigma, triangles: tri.triangles };
+    refine_patch(&mut patch, &params.refine).map_err(FairError::Solve)?;
+    times.push(StageTime { stage: "refine", seconds: t1.elapsed().as_secs_f64() });
+
+    // Local mesh for fairing: the patch plus every original face touching the loop.
+    let t2 = Instant::now();
+    let np = patch.positions.len();
+    let mut local_of = std::collections::HashMap::<u32, u32>::new();
+    for (i, &v) in loop_vertices.iter().enumerate() {
+        local_of.insert(v, i as u32);
+    }
+    let mut local_positions = patch.positions.clone();
+    let mut local_faces = patch.triangles.clone();
+    let mut ring_faces: Vec<u32> = loop_vertices.iter().flat_map(|&v| topo.vertex_faces(v)).collect();
+    ring_faces.sort_unstable();
+    ring_faces.dedup();
+    for f in ring_faces {
+        let lf = faces[f as usize].map(|v| {
+            *local_of.entry(v).or_insert_with(|| {
+                local_positions.push(positions[v as usize]);
+                (local_positions.len() - 1) as u32
+            })
+        });
+        local_faces.push(lf);
+    }
+    let free: Vec<bool> = (0..local_positions.len()).map(|i| i >= n && i < np).collect();
+    let guarded = fair_patch(&mut local_positions, &local_faces, &free)?;
+    if guarded > 0 {
+        warnings.push(format!("{guarded} near-degenerate triangle(s) guarded in the fairing weights"));
+    }
+    times.push(StageTime { stage: "fair", seconds: t2.elapsed().as_secs_f64() });
+
+    // Map back: loop-local i < n → original vertex, n.. → new vertices.
+    let to_global = |i: u32| if (i as usize) < n { loop_vertices[i as usize] } else { base + (i - n as u32) };
+    Ok(HolePatch {
+        base,
+        new_positions: local_positions[n..np].to_vec(),
+        faces: patch.triangles.iter().map(|t| t.map(to_global)).collect(),
+        stage_times: times,
+        warnings,
+    })
+}

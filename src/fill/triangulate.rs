@@ -1,0 +1,230 @@
+//! Initial triangulation of a hole loop (DESIGN §2.4 step 1, Liepa 2003).
+//!
+//! Dynamic programming over sub-polygons `(i, k)` minimizing, lexicographically, the largest
+//! dihedral angle (measured as `1 − cos`, monotone in the angle) and then the total area:
+//! O(b³) time, O(b²) memory. Loops longer than [`TriangulateParams::max_dp_vertices`] are first
+//! split along short chords that cross the hole (with vertices inserted along the chord at
+//! the loop's edge length) until every piece is small enough, so a loop of thousands of edges
+//! fills in milliseconds instead of the minutes a full cubic search would take.
+
+use crate::mesh::Vec3;
+
+/// Tuning of the triangulation.
+#[derive(Clone, Debug)]
+pub struct TriangulateParams {
+    /// Largest loop solved by the cubic dynamic program directly (default 96).
+    pub max_dp_vertices: usize,
+}
+
+impl Default for TriangulateParams {
+    fn default() -> Self {
+        TriangulateParams { max_dp_vertices: 96 }
+    }
+}
+
+/// A triangulated hole. Vertex indices `< n` are the loop's (in loop order), indices `≥ n`
+/// are `extra_points[i − n]` inserted on splitting chords.
+#[derive(Clone, Debug, Default)]
+pub struct Triangulation {
+    pub extra_points: Vec<Vec3>,
+    /// Oriented consistently with the surrounding surface.
+    pub triangles: Vec<[u32; 3]>,
+    /// Chords used to split a long loop.
+    pub splits: usize,
+}
+
+/// Triangulates the loop `points` (surface on the left of the walk `points[i] → points[i+1]`).
+/// `edge_normals[i]` is the normal of the original face on edge `i → i+1` (its dihedral angle
+/// with the fill counts, for a smooth seam); `vertex_normals[i]` the surface normal at
+/// `points[i]`, used to keep splitting chords inside the hole.
+pub fn triangulate_hole(
+    points: &[Vec3],
+    edge_normals: &[Vec3],
+    vertex_normals: &[Vec3],
+    params: &TriangulateParams,
+) -> Triangulation {
+    let n = points.len();
+    let mut all: Vec<Vec3> = points.to_vec();
+    let mut out = Triangulation::default();
+    if n < 3 {
+        return out;
+    }
+    let mean_edge = (0..n).map(|i| (points[(i + 1) % n] - points[i]).norm()).sum::<f64>() / n as f64;
+    // Work list of sub-loops: (vertex ids, per-edge outside normal if the edge is original).
+    let first: Vec<u32> = (0..n as u32).collect();
+    let first_normals: Vec<Option<Vec3>> = edge_normals.iter().map(|&v| Some(v)).collect();
+    let mut work = vec![(first, first_normals)];
+    while let Some((ids, normals)) = work.pop() {
+        if ids.len() <= params.max_dp_vertices.max(3) {
+            liepa_dp(&all, &ids, &normals, &mut out.triangles);
+            continue;
+        }
+        let (a, b) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied());
+        out.splits += 1;
+        let (pa, pb) = (all[ids[a] as usize], all[ids[b] as usize]);
+        let inserted = (((pb - pa).norm() / mean_edge).round() as usize).saturating_sub(1);
+        let path: Vec<u32> = (1..=inserted)
+            .map(|s| {
+                let t = s as f64 / (inserted + 1) as f64;
+                all.push(pa + (pb - pa) * t);
+                (all.len() - 1) as u32
+            })
+            .collect();
+        // Piece 1: a..=b along the loop, back along the chord b → a.
+        let mut ids1: Vec<u32> = ids[a..=b].to_vec();
+        let mut nrm1: Vec<Option<Vec3>> = normals[a..b].to_vec();
+        nrm1.push(None);
+        for &p in path.iter().rev() {
+            ids1.push(p);
+            nrm1.push(None);
+        }
+        // Piece 2: b..=a wrapping, forward along the chord a → b.
+        let m = ids.len();
+        let mut ids2: Vec<u32> = (b..a + m + 1).map(|i| ids[i % m]).collect();
+        let mut nrm2: Vec<Option<Vec3>> = (b..a + m).map(|i| normals[i % m]).collect();
+        nrm2.push(None);
+        for &p in &path {
+            ids2.push(p);
+            nrm2.push(None);
+        }
+        work.push((ids2, nrm2));
+        work.push((ids1, nrm1));
+    }
+    out.extra_points = all.split_off(n);
+    out
+}
+
+/// Picks a chord `(a, b)`, `a < b`, of the sub-loop `ids` for splitting: both pieces get at
+/// least a quarter of the vertices, the chord leaves both ends towards the hole side (so it
+/// does not cut across surface that is not missing), and among those the chord is shortest
+/// relative to the loop arc it cuts off.
+fn split_chord(all: &[Vec3], ids: &[u32], vertex_normal: impl Fn(u32) -> Option<Vec3>) -> (usize, usize) {
+    let m = ids.len();
+    let p = |i: usize| all[ids[i % m] as usize];
+    let mut arc = vec![0.0; m + 1];
+    for i in 0..m {
+        arc[i + 1] = arc[i] + (p(i + 1) - p(i)).norm();
+    }
+    let total = arc[m];
+    // Direction into the hole at each vertex: the surface lies left of the walk, so the hole is
+    // to the right, along t × n. Vertices inserted on chords have no normal: any direction.
+    let inward: Vec<Option<Vec3>> = (0..m)
+        .map(|i| {
+            let n = vertex_normal(ids[i])?;
+            let t = p(i + 1) - p(i + m - 1);
+            let d = t.cross(&n);
+            (d.norm() > 0.0).then(|| d.normalize())
+        })
+        .collect();
+    let min_gap = (m / 4).max(2);
+    let mut best: Option<(bool, f64, usize, usize)> = None;
+    for a in 0..m {
+        for b in a + min_gap..m {
+            if m - (b - a) < min_gap {
+                break;
+            }
+            let chord = p(b) - p(a);
+            let d = chord.norm();
+            let cut = (arc[b] - arc[a]).min(total - (arc[b] - arc[a]));
+            let ratio = d / cut.max(f64::MIN_POSITIVE);
+            let inside = inward[a].is_none_or(|w| w.dot(&chord) > 0.0) && inward[b].is_none_or(|w| w.dot(&chord) < 0.0);
+            let better = match best {
+                None => true,
+                Some((bi, br, _, _)) => (inside && !bi) || (inside == bi && ratio < br),
+            };
+            if better {
+                best = Some((inside, ratio, a, b));
+            }
+        }
+    }
+    let (_, _, a, b) = best.expect("a loop longer than 8 vertices has a chord");
+    (a, b)
+}
+
+#[derive(Clone, Copy)]
+struct Cost {
+    angle: f64,
+    area: f64,
+}
+
+impl Cost {
+    fn better_than(self, o: Cost) -> bool {
+        self.angle < o.angle || (self.angle == o.angle && self.area < o.area)
+    }
+}
+
+/// Dihedral measure `1 − cos θ` between unit normals (0 flat, 2 folded back).
+#[inline]
+fn bend(a: &Vec3, b: &Vec3) -> f64 {
+    1.0 - a.dot(b)
+}
+
+/// Liepa's dynamic program on the polygon `ids` (sub-loop of `all`), appending triangles.
+fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], tris: &mut Vec<[u32; 3]>) {
+    let n = ids.len();
+    if n == 3 {
+        tris.push([ids[2], ids[1], ids[0]]);
+        return;
+    }
+    let p = |i: usize| all[ids[i] as usize];
+    let idx = |i: usize, k: usize| i * n + k;
+    let mut cost = vec![Cost { angle: 0.0, area: 0.0 }; n * n];
+    let mut choice = vec![u32::MAX; n * n];
+    let mut tri_normal = vec![Vec3::zeros(); n * n];
+    // Normal of the fill triangle over (i, m, k), oriented (k, m, i) to match the surface.
+    let unit_normal = |i: usize, m: usize, k: usize| -> Option<Vec3> {
+        let nn = (p(m) - p(k)).cross(&(p(i) - p(k)));
+        let len = nn.norm();
+        (len > 1e-300).then(|| nn / len)
+    };
+    for gap in 2..n {
+        for i in 0..n - gap {
+            let k = i + gap;
+            let mut best = Cost { angle: f64::INFINITY, area: f64::INFINITY };
+            let mut best_m = u32::MAX;
+            let mut best_n = Vec3::zeros();
+            for m in i + 1..k {
+                let nt = unit_normal(i, m, k);
+                let area = 0.5 * (p(m) - p(i)).cross(&(p(k) - p(i))).norm();
+                let mut angle = cost[idx(i, m)].angle.max(cost[idx(m, k)].angle);
+                match nt {
+                    None => angle = angle.max(2.0),
+                    Some(nt) => {
+                        let side = |a: usize, b: usize| -> f64 {
+                            if b == a + 1 {
+                                normals[a].map_or(0.0, |o| bend(&nt, &o))
+                            } else {
+                                bend(&nt, &tri_normal[idx(a, b)])
+                            }
+                        };
+                        angle = angle.max(side(i, m)).max(side(m, k));
+                        if i == 0 && k == n - 1 {
+                            // the closing edge (n−1 → 0) of the whole sub-loop
+                            angle = angle.max(normals[n - 1].map_or(0.0, |o| bend(&nt, &o)));
+                        }
+                    }
+                }
+                let c = Cost { angle, area: area + cost[idx(i, m)].area + cost[idx(m, k)].area };
+                if c.better_than(best) || best_m == u32::MAX {
+                    best = c;
+                    best_m = m as u32;
+                    best_n = nt.unwrap_or_else(Vec3::zeros);
+                }
+            }
+            cost[idx(i, k)] = best;
+            choice[idx(i, k)] = best_m;
+            tri_normal[idx(i, k)] = best_n;
+        }
+    }
+    // Unwind the choices.
+    let mut stack = vec![(0usize, n - 1)];
+    while let Some((i, k)) = stack.pop() {
+        if k < i + 2 {
+            continue;
+        }
+        let m = choice[idx(i, k)] as usize;
+        tris.push([ids[k], ids[m], ids[i]]);
+        stack.push((i, m));
+        stack.push((m, k));
+    }
+}

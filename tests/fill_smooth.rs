@@ -1,0 +1,162 @@
+//! Smooth completion (DESIGN §2.4) on analytic surfaces built here.
+
+use meshmend::fill::params::{HoleSelection, Mode};
+use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
+use meshmend::mesh::generate::{cut_hole, icosphere, triangular_lattice};
+use meshmend::mesh::holes::boundary_loops;
+use meshmend::mesh::topology::Topology;
+use meshmend::mesh::validate::prepare;
+use meshmend::mesh::{Mesh, Vec3};
+
+fn smooth() -> FillParams {
+    FillParams { mode: Mode::Smooth, ..FillParams::default() }
+}
+
+fn fill(mesh: &Mesh, params: &FillParams) -> FillOutcome {
+    let prepared = prepare(mesh.clone()).expect("valid mesh");
+    fill_holes(&prepared, params, &NoControl).expect("fill succeeds")
+}
+
+/// Checks the invariants every fill must keep: originals untouched and first, the result an
+/// oriented manifold, and `expected_loops` boundary loops left.
+fn check_invariants(input: &Mesh, out: &Mesh, expected_loops: usize) {
+    assert!(out.positions.len() >= input.positions.len());
+    for (a, b) in input.positions.iter().zip(&out.positions) {
+        assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "original vertex moved");
+    }
+    assert_eq!(&out.faces[..input.faces.len()], &input.faces[..], "original faces changed");
+    let topo = Topology::build(out.positions.len(), &out.faces).expect("output is an oriented manifold");
+    let loops = boundary_loops(out, &topo);
+    assert_eq!(loops.len(), expected_loops, "boundary loops left");
+    for p in &out.positions {
+        assert!(p.iter().all(|c| c.is_finite()));
+    }
+}
+
+fn min_angle_deg(m: &Mesh, faces: &[[u32; 3]]) -> Vec<f64> {
+    faces
+        .iter()
+        .map(|f| {
+            let p = f.map(|v| m.positions[v as usize]);
+            (0..3)
+                .map(|i| {
+                    let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
+                    let (u, v) = (b - a, c - a);
+                    u.cross(&v).norm().atan2(u.dot(&v)).to_degrees()
+                })
+                .fold(180.0, f64::min)
+        })
+        .collect()
+}
+
+fn percentile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+#[test]
+fn plane_hole_fills_flat_with_well_shaped_triangles() {
+    let plane = triangular_lattice(40.0, 40.0, 1.0);
+    let input = cut_hole(&plane, Vec3::new(20.3, 19.7, 0.0), 8.0);
+    let out = fill(&input, &smooth());
+    // the lattice's outer rim stays open
+    check_invariants(&input, &out.mesh, 1);
+    assert_eq!(out.report.holes.len(), 1);
+    let new = &out.mesh.positions[input.positions.len()..];
+    assert!(new.len() > 100, "the hole needs interior vertices, got {}", new.len());
+    for p in new {
+        assert!(p.z.abs() < 1e-9, "fill leaves the plane: z = {}", p.z);
+    }
+    let fill_faces = &out.mesh.faces[input.faces.len()..];
+    let angles = min_angle_deg(&out.mesh, fill_faces);
+    let p5 = percentile(angles.clone(), 0.05);
+    assert!(p5 > 25.0, "5th-percentile minimum angle {p5:.1}°");
+    // density matches the surroundings
+    let mean_fill_edge = {
+        let sub = Mesh::new(out.mesh.positions.clone(), fill_faces.to_vec());
+        sub.mean_edge_length()
+    };
+    assert!((0.7..1.4).contains(&mean_fill_edge), "fill edge length {mean_fill_edge}");
+}
+
+#[test]
+fn sphere_hole_fills_near_the_sphere() {
+    let r = 10.0;
+    let sphere = icosphere(r, 4);
+    let input = cut_hole(&sphere, Vec3::new(0.0, 0.0, r), 3.5);
+    let out = fill(&input, &smooth());
+    check_invariants(&input, &out.mesh, 0);
+    let new = &out.mesh.positions[input.positions.len()..];
+    assert!(!new.is_empty());
+    for p in new {
+        let err = (p.norm() - r).abs() / r;
+        assert!(err < 0.01, "fill vertex off the sphere by {:.3}%", err * 100.0);
+    }
+}
+
+#[test]
+fn three_vertex_loop_gets_one_triangle() {
+    // a tetrahedron missing one face
+    let m = Mesh::new(
+        vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0), Vec3::new(0.0, 0.0, 1.0)],
+        vec![[0, 2, 1], [0, 1, 3], [1, 2, 3]],
+    );
+    let params = FillParams { holes: HoleSelection::Loops(vec![0]), ..smooth() };
+    let out = fill(&m, &params);
+    check_invariants(&m, &out.mesh, 0);
+    assert_eq!(out.mesh.faces.len(), 4);
+}
+
+#[test]
+fn saddle_hole_fills_close_to_the_saddle() {
+    let mut plane = triangular_lattice(30.0, 30.0, 0.75);
+    for p in &mut plane.positions {
+        let (x, y) = (p.x - 15.0, p.y - 15.0);
+        p.z = (x * x - y * y) / 30.0;
+    }
+    let input = cut_hole(&plane, Vec3::new(15.0, 15.0, 0.0), 6.0);
+    let out = fill(&input, &smooth());
+    check_invariants(&input, &out.mesh, 1);
+    let mut worst: f64 = 0.0;
+    for p in &out.mesh.positions[input.positions.len()..] {
+        let (x, y) = (p.x - 15.0, p.y - 15.0);
+        worst = worst.max((p.z - (x * x - y * y) / 30.0).abs());
+    }
+    // a saddle is (nearly) biharmonic: the fair fill reproduces it closely
+    assert!(worst < 0.05, "max deviation from the saddle {worst}");
+}
+
+#[test]
+fn several_holes_and_threads_give_identical_output() {
+    let plane = triangular_lattice(60.0, 40.0, 1.0);
+    let mut input = cut_hole(&plane, Vec3::new(12.0, 20.0, 0.0), 5.0);
+    input = cut_hole(&input, Vec3::new(32.0, 20.0, 0.0), 6.5);
+    input = cut_hole(&input, Vec3::new(50.0, 18.0, 0.0), 4.0);
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| fill(&input, &smooth()))
+    };
+    let a = run(1);
+    let b = run(4);
+    assert_eq!(a.report.holes.len(), 3);
+    check_invariants(&input, &a.mesh, 1);
+    assert_eq!(a.mesh.faces, b.mesh.faces);
+    let bits = |m: &Mesh| m.positions.iter().map(|p| p.map(f64::to_bits)).collect::<Vec<_>>();
+    assert_eq!(bits(&a.mesh), bits(&b.mesh));
+}
+
+#[test]
+fn large_loop_fills_without_cubic_search() {
+    // ~1,300 boundary edges: split into pieces before the dynamic program
+    let plane = triangular_lattice(600.0, 600.0, 1.0);
+    let input = cut_hole(&plane, Vec3::new(300.0, 300.0, 0.0), 200.0);
+    let prepared = prepare(input.clone()).unwrap();
+    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
+    let big = loops.iter().map(|l| l.boundary_edges).min().unwrap();
+    assert!(big > 1000, "hole loop has {big} edges");
+    let out = fill(&input, &smooth());
+    check_invariants(&input, &out.mesh, 1);
+    for p in &out.mesh.positions[input.positions.len()..] {
+        assert!(p.z.abs() < 1e-6);
+    }
+}
