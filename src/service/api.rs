@@ -246,7 +246,7 @@ async fn submit_inner(
             return Err(too_large());
         }
     }
-    let queued = st.store.count_by_state().await?.into_iter().find(|(s, _)| s == "queued").map(|(_, n)| n).unwrap_or(0);
+    let queued = st.store.count_queued().await?;
     if queued as u64 >= cfg.max_queue_depth {
         drain(&mut mp, DRAIN_CAP).await;
         return Err(queue_full(queued));

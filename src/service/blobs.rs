@@ -52,6 +52,10 @@ pub trait BlobStore: Send + Sync + 'static {
 
     /// Checks the storage accepts writes (readiness).
     fn check_writable(&self) -> BoxFuture<'_, BlobResult<()>>;
+
+    /// The job folders present (`jobs/{id}/`), with their age; used to sweep folders left
+    /// by a crash between storing an upload and inserting its job.
+    fn list_jobs(&self) -> BoxFuture<'_, BlobResult<Vec<(String, std::time::Duration)>>>;
 }
 
 /// Blobs as files under `{data_dir}/blobs`, scratch files under `{data_dir}/tmp`.
@@ -160,6 +164,30 @@ impl BlobStore for LocalBlobs {
             tokio::fs::write(&p, b"ok").await.map_err(io_err("tmp"))?;
             let _ = tokio::fs::remove_file(&p).await;
             Ok(())
+        })
+    }
+
+    fn list_jobs(&self) -> BoxFuture<'_, BlobResult<Vec<(String, std::time::Duration)>>> {
+        Box::pin(async move {
+            let dir = self.root.join("jobs");
+            let mut out = Vec::new();
+            let mut rd = match tokio::fs::read_dir(&dir).await {
+                Ok(rd) => rd,
+                Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(out),
+                Err(e) => return Err(io_err("jobs/")(e)),
+            };
+            while let Some(entry) = rd.next_entry().await.map_err(io_err("jobs/"))? {
+                let Some(name) = entry.file_name().to_str().map(|s| s.to_string()) else { continue };
+                let age = entry
+                    .metadata()
+                    .await
+                    .ok()
+                    .and_then(|m| m.modified().ok())
+                    .and_then(|t| t.elapsed().ok())
+                    .unwrap_or_default();
+                out.push((name, age));
+            }
+            Ok(out)
         })
     }
 }

@@ -452,7 +452,12 @@ pub async fn run_pool(st: AppState, stop: CancellationToken, abort: Cancellation
 pub async fn run_reaper(st: AppState, stop: CancellationToken) {
     let period = (st.cfg.lease / 2).clamp(Duration::from_millis(250), Duration::from_secs(10));
     let ttl = st.cfg.result_ttl.as_millis() as i64;
+    let mut last_orphan_sweep: Option<Instant> = None;
     loop {
+        if last_orphan_sweep.is_none_or(|t| t.elapsed() > Duration::from_secs(3600)) {
+            last_orphan_sweep = Some(Instant::now());
+            sweep_orphans(&st).await;
+        }
         let now = now_ms();
         let exhausted = Problem::new(
             Kind::AttemptsExhausted,
@@ -486,6 +491,21 @@ pub async fn run_reaper(st: AppState, stop: CancellationToken) {
         tokio::select! {
             _ = tokio::time::sleep(period) => {}
             _ = stop.cancelled() => break,
+        }
+    }
+}
+
+/// Deletes job folders older than an hour that have no job row (a crash between storing an
+/// upload and inserting its job).
+async fn sweep_orphans(st: &AppState) {
+    let Ok(dirs) = st.blobs.list_jobs().await else { return };
+    for (id, age) in dirs {
+        if age < Duration::from_secs(3600) {
+            continue;
+        }
+        if let Ok(None) = st.store.get(&id).await {
+            info!(job = %id, "deleting the files of an upload that never became a job");
+            let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
         }
     }
 }

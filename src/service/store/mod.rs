@@ -154,6 +154,9 @@ pub trait JobStore: Send + Sync + 'static {
         limit: i64,
     ) -> BoxFuture<'a, StoreResult<Vec<JobRow>>>;
 
+    /// Number of queued jobs.
+    fn count_queued(&self) -> BoxFuture<'_, StoreResult<i64>>;
+
     /// Number of jobs in each state (states with no job may be missing).
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>>;
 

@@ -115,6 +115,13 @@ impl JobStore for SqliteStore {
         })
     }
 
+    fn count_queued(&self) -> BoxFuture<'_, StoreResult<i64>> {
+        Box::pin(async move {
+            let r = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'").fetch_one(&self.reader).await?;
+            Ok(r.try_get::<i64, _>("n")?)
+        })
+    }
+
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>> {
         Box::pin(async move {
             let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state").fetch_all(&self.reader).await?;
