@@ -105,10 +105,8 @@ impl<R: Read> Input<R> {
     /// growing the buffer to `n` is bounded by the header's own length.
     #[inline]
     pub(crate) fn need(&mut self, n: usize) -> io::Result<Option<&[u8]>> {
-        if self.end - self.pos < n {
-            if !self.fill_to(n)? {
-                return Ok(None);
-            }
+        if self.end - self.pos < n && !self.fill_to(n)? {
+            return Ok(None);
         }
         let start = self.pos;
         self.pos += n;

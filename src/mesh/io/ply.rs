@@ -737,10 +737,10 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
             return Err(bad(format!("vertex property '{}' appears twice", p.name)));
         }
         names.push(&p.name);
-        if let Some((lo, hi)) = int_range(p.kind) {
-            if let Some((i, v)) = p.values.iter().enumerate().find(|(_, v)| !(v.fract() == 0.0 && **v >= lo as f64 && **v <= hi as f64)) {
-                return Err(bad(format!("property '{}' of vertex {i} is {v}, not a {:?}", p.name, p.kind)));
-            }
+        if let Some((lo, hi)) = int_range(p.kind)
+            && let Some((i, v)) = p.values.iter().enumerate().find(|(_, v)| !(v.fract() == 0.0 && **v >= lo as f64 && **v <= hi as f64))
+        {
+            return Err(bad(format!("property '{}' of vertex {i} is {v}, not a {:?}", p.name, p.kind)));
         }
     }
     let pos_kind = if mesh.positions.iter().all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits())) {
@@ -771,7 +771,7 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
     face.count = mesh.faces.len();
     face.properties.add(PropertyDef::new("vertex_indices".into(), PropertyType::List(ScalarType::UChar, scalar_of(idx_kind))));
     header.elements.add(face);
-    Writer::<DefaultElement>::new().write_header(out, &header).map_err(|e| MeshIoError::Io(e.into()))?;
+    Writer::<DefaultElement>::new().write_header(out, &header).map_err(MeshIoError::Io)?;
 
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 20);
     match encoding {

@@ -145,14 +145,14 @@ fn read_binary<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mes
     if n > limits.max_faces as u64 {
         return Err(MeshIoError::LimitExceeded { element: "triangle", declared: n, limit: limits.max_faces });
     }
-    if let Some(rem) = input.remaining_hint() {
-        if rem != 50 * n {
-            return Err(MeshIoError::CountMismatch {
-                format: F,
-                location: Location::Byte(80),
-                message: format!("{n} triangles declared (need {} bytes), but {rem} bytes follow", 50 * n),
-            });
-        }
+    if let Some(rem) = input.remaining_hint()
+        && rem != 50 * n
+    {
+        return Err(MeshIoError::CountMismatch {
+            format: F,
+            location: Location::Byte(80),
+            message: format!("{n} triangles declared (need {} bytes), but {rem} bytes follow", 50 * n),
+        });
     }
     let mut w = Welder::new(prealloc(input, n, 50), limits.max_vertices);
     for t in 0..n {
