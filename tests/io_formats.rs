@@ -262,6 +262,11 @@ fn stl_binary_and_ascii_weld_back_to_the_grid() {
     a.sort();
     g.sort();
     assert_eq!(a, g);
+    // Beyond f32: ascii STL keeps it, binary STL refuses rather than writing inf.
+    let mut big = grid(1, 1);
+    big.positions[0].x = 1e300;
+    assert!(matches!(write_bytes(&big, Format::Stl, &WriteOptions { binary: true }), Err(MeshIoError::Unwritable { .. })));
+    assert_stable(&big, Format::Stl, false);
     // -0.0 and +0.0 weld.
     mesh.positions[0].x = -0.0;
     let stl = write_bytes(&Mesh::new(mesh.positions.clone(), vec![[0, 1, 14], [14, 1, 15]]), Format::Stl, &WriteOptions { binary: true }).unwrap();

@@ -1,7 +1,7 @@
 //! Shared by the fuzz targets: read the input as `format` (known size and streaming), and
 //! when it reads, check that write → read → write is byte-identical.
 
-use meshmend::mesh::io::{self, Format, ReadLimits, WriteOptions};
+use meshmend::mesh::io::{self, Format, MeshIoError, ReadLimits, WriteOptions};
 
 pub fn check(data: &[u8], format: Format) {
     // Small limits keep each run fast; the limit checks themselves are exercised too.
@@ -17,7 +17,12 @@ pub fn check(data: &[u8], format: Format) {
     let Ok(mesh) = sized else { return };
     for binary in [true, false] {
         let opts = WriteOptions { binary };
-        let first = io::write_bytes(&mesh, format, &opts).expect("a mesh we read must be writable");
+        let first = match io::write_bytes(&mesh, format, &opts) {
+            Ok(b) => b,
+            // e.g. an ascii STL coordinate beyond f32 range cannot go to binary STL.
+            Err(MeshIoError::Unwritable { .. }) if format == Format::Stl && binary => continue,
+            Err(e) => panic!("a mesh we read must be writable: {e}"),
+        };
         let back = io::read_bytes(&first, Some(format), &limits).expect("our own output must read");
         let second = io::write_bytes(&back, format, &opts).expect("second write");
         assert!(first == second, "write → read → write differs ({format}, binary={binary})");

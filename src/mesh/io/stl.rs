@@ -295,6 +295,9 @@ pub(crate) fn write<W: Write>(mesh: &Mesh, out: &mut W, binary: bool) -> Result<
         let mut header = [b' '; 80];
         let title = b"binary STL written by meshmend";
         header[..title.len()].copy_from_slice(title);
+        if let Some(i) = mesh.positions.iter().position(|p| p.iter().any(|&c| !(c as f32).is_finite())) {
+            return Err(MeshIoError::Unwritable { format: F, message: format!("vertex {i} does not fit binary STL's 32-bit floats (write ascii STL)") });
+        }
         buf.extend_from_slice(&header);
         buf.extend_from_slice(&n.to_le_bytes());
         for f in 0..mesh.faces.len() {
