@@ -44,7 +44,8 @@ async fn submit_poll_download_fills_every_hole() {
     let srv = InProcess::start(|_| {}).await;
     let api = Api::new(&srv.base);
     let mesh = holes_grid();
-    let r = api.submit(to_ply(&mesh), "scan-01.ply", None).await;
+    // The smooth mode: this test is about the service, not about which fill suits a grid.
+    let r = api.submit(to_ply(&mesh), "scan-01.ply", Some(SMOOTH)).await;
     assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
     let job = r.json();
     let id = job["id"].as_str().unwrap().to_string();
@@ -171,7 +172,9 @@ async fn cancel_running_and_queued_jobs() {
     let mesh = to_ply(&holes_grid());
     let a = api.submit(mesh.clone(), "a.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
     let b = api.submit(mesh.clone(), "b.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
-    api.poll_until(&a, "running", |j| j["state"] == "running").await;
+    let running = api.poll_until(&a, "running with a stage", |j| j["state"] == "running" && j["stage"].is_string()).await;
+    assert!((0.0..=1.0).contains(&running["progress"].as_f64().unwrap()));
+    assert!(running["started_at"].as_str().is_some());
 
     // b waits behind a: canceled at once.
     let r = api.delete(&format!("/v1/jobs/{b}")).await;
@@ -195,6 +198,8 @@ async fn cancel_running_and_queued_jobs() {
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
     assert!(!blob_dir(srv.dir.path(), &a).exists());
+    let j = api.poll_until(&a, "files deleted", |j| j["files_deleted"] == true).await;
+    assert_eq!(j["state"], "canceled");
     // Canceling again is harmless.
     assert_eq!(api.delete(&format!("/v1/jobs/{a}")).await.status, 200);
     let canceled = api.get("/v1/jobs?state=canceled").await.json();
@@ -260,7 +265,7 @@ async fn queue_depth_limit_answers_503_with_retry_after() {
     let srv = InProcess::start(|a| {
         a.workers = Some(1);
         a.max_queue_depth = 1;
-        a.debug_stage_delay_ms = 300;
+        a.debug_stage_delay_ms = 1000;
     })
     .await;
     let api = Api::new(&srv.base);
@@ -285,7 +290,7 @@ async fn queue_depth_limit_answers_503_with_retry_after() {
 #[test]
 fn killed_server_restarts_and_finishes_the_job() {
     let dir = tempfile::tempdir().unwrap();
-    let env = [("MESHMEND_LEASE_SECONDS", "2"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "700")];
+    let env = [("MESHMEND_LEASE_SECONDS", "3"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "700")];
     let server = ChildServer::start(dir.path(), &env);
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let mesh = holes_grid();
@@ -299,7 +304,7 @@ fn killed_server_restarts_and_finishes_the_job() {
     });
     server.kill9();
 
-    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "2")]);
+    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "3")]);
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.wait_terminal(&id).await;
@@ -472,7 +477,7 @@ async fn large_uploads_are_validated_by_the_worker() {
 #[test]
 fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
     let dir = tempfile::tempdir().unwrap();
-    let env = [("MESHMEND_LEASE_SECONDS", "1"), ("MESHMEND_MAX_ATTEMPTS", "1"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000")];
+    let env = [("MESHMEND_LEASE_SECONDS", "3"), ("MESHMEND_MAX_ATTEMPTS", "1"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000")];
     let server = ChildServer::start(dir.path(), &env);
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
@@ -483,7 +488,7 @@ fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
         id
     });
     server.kill9();
-    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "1")]);
+    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "3")]);
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.wait_terminal(&id).await;

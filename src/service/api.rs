@@ -184,17 +184,14 @@ async fn drain(mp: &mut Multipart, cap: u64) {
     let mut seen = 0u64;
     loop {
         match mp.next_field().await {
-            Ok(Some(mut f)) => loop {
-                match f.chunk().await {
-                    Ok(Some(c)) => {
-                        seen += c.len() as u64;
-                        if seen > cap {
-                            return;
-                        }
+            Ok(Some(mut f)) => {
+                while let Ok(Some(c)) = f.chunk().await {
+                    seen += c.len() as u64;
+                    if seen > cap {
+                        return;
                     }
-                    _ => break,
                 }
-            },
+            }
             _ => return,
         }
     }
@@ -239,12 +236,10 @@ async fn submit_inner(
     let too_large = || {
         Problem::new(Kind::UploadTooLarge, format!("the upload is larger than the limit of {} bytes", cfg.max_upload_bytes))
     };
-    if let Some(len) = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok())
-    {
-        if len > cfg.max_upload_bytes.saturating_add(64 * 1024) {
-            drain(&mut mp, DRAIN_CAP).await;
-            return Err(too_large());
-        }
+    let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|len| len > cfg.max_upload_bytes.saturating_add(64 * 1024)) {
+        drain(&mut mp, DRAIN_CAP).await;
+        return Err(too_large());
     }
     let queued = st.store.count_queued().await?;
     if queued as u64 >= cfg.max_queue_depth {
@@ -519,14 +514,14 @@ async fn get_result(
     let ext = meshes::format_name(format);
     let key = if format == stored { stored_key.clone() } else { blobs::result_key(&id, j.attempt, ext) };
     let etag = format!("\"{}-{}-{}\"", j.id, j.attempt, ext);
-    if let Some(inm) = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok()) {
-        if inm.split(',').any(|t| t.trim() == etag || t.trim() == "*") {
-            let mut r = StatusCode::NOT_MODIFIED.into_response();
-            if let Ok(v) = HeaderValue::from_str(&etag) {
-                r.headers_mut().insert(header::ETAG, v);
-            }
-            return Ok(r);
+    if let Some(inm) = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok())
+        && inm.split(',').any(|t| t.trim() == etag || t.trim() == "*")
+    {
+        let mut r = StatusCode::NOT_MODIFIED.into_response();
+        if let Ok(v) = HeaderValue::from_str(&etag) {
+            r.headers_mut().insert(header::ETAG, v);
         }
+        return Ok(r);
     }
     if format != stored && !st.blobs.exists(&key).await? {
         // Convert once and keep the conversion beside the result.

@@ -10,6 +10,10 @@
 //!
 //! See `docs/service.md` for operation and `openapi.yaml` for the API.
 
+// `Problem` is an error *response*: it is built once per failed request, and its size does
+// not matter next to the I/O around it.
+#![allow(clippy::result_large_err)]
+
 pub mod api;
 pub mod blobs;
 pub mod config;

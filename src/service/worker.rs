@@ -240,10 +240,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
             r = &mut handle => break r,
             _ = tick.tick() => {
                 let summary = ctl.inner.lock().ok().and_then(|mut s| s.summary.take());
-                if let Some(s) = summary {
-                    if let Err(e) = st.store.set_input_summary(&id, attempt, &s).await {
-                        warn!(error = %e, "could not store the input summary");
-                    }
+                if let Some(s) = summary
+                    && let Err(e) = st.store.set_input_summary(&id, attempt, &s).await
+                {
+                    warn!(error = %e, "could not store the input summary");
                 }
                 let (stage, progress) = ctl.snapshot();
                 match st.store.heartbeat(&id, attempt, now_ms(), lease, Some(stage), progress).await {
@@ -316,7 +316,9 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                     if end_quiet(&st, &id, attempt, ttl, Finish::Canceled).await {
                         info!("canceled");
                         st.metrics.job_finished("canceled", t0.elapsed().as_secs_f64());
-                        let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
+                        if st.blobs.delete_prefix(&blobs::job_prefix(&id)).await.is_ok() {
+                            let _ = st.store.mark_purged(&id, now_ms()).await;
+                        }
                     } else {
                         let _ = st.blobs.delete_prefix(&key).await;
                         st.metrics.job_finished("lost", t0.elapsed().as_secs_f64());
@@ -390,8 +392,8 @@ async fn end(st: &AppState, id: &str, attempt: i64, ttl: i64, how: Finish, outco
     if end_quiet(st, id, attempt, ttl, how).await {
         info!(outcome, "attempt ended");
         st.metrics.job_finished(outcome, t0.elapsed().as_secs_f64());
-        if terminal {
-            let _ = st.blobs.delete_prefix(&blobs::job_prefix(id)).await;
+        if terminal && st.blobs.delete_prefix(&blobs::job_prefix(id)).await.is_ok() {
+            let _ = st.store.mark_purged(id, now_ms()).await;
         }
     }
 }
@@ -468,7 +470,9 @@ pub async fn run_reaper(st: AppState, stop: CancellationToken) {
             Ok(swept) => {
                 for s in swept {
                     info!(job = %s.id, state = %s.state, "reaped");
-                    let _ = st.blobs.delete_prefix(&blobs::job_prefix(&s.id)).await;
+                    if st.blobs.delete_prefix(&blobs::job_prefix(&s.id)).await.is_ok() {
+                        let _ = st.store.mark_purged(&s.id, now).await;
+                    }
                 }
                 st.wake.notify_one();
             }
