@@ -1,10 +1,14 @@
 //! The hole-filling pipeline (DESIGN §2), one step per file; [`fill_holes`] orchestrates.
 
+pub mod coarse;
 pub mod fair;
+pub mod offset;
 pub mod params;
 pub mod refine;
+pub mod relief_fill;
 pub mod select;
 pub mod smooth_fill;
+pub mod synthesize;
 pub mod triangulate;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -96,6 +100,10 @@ pub struct HoleReport {
     pub boundary_edges: usize,
     pub area: f64,
     pub offset_radius: Option<f64>,
+    /// Offset region area over the hole's (relief mode).
+    pub exemplar_area_ratio: Option<f64>,
+    /// Exemplar vertices with a complete signature window (relief mode).
+    pub exemplars: Option<usize>,
     pub vertices_added: usize,
     pub faces_added: usize,
     pub stage_times: Vec<StageTime>,
@@ -148,20 +156,23 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
     let smooth_params = SmoothFillParams::default();
-    let patches: Vec<Result<HolePatch, FillError>> = selected
+    let patches: Vec<Result<(HolePatch, Option<relief_fill::ReliefInfo>), FillError>> = selected
         .par_iter()
         .map(|&li| {
             check_canceled(ctl)?;
             let l = &loops[li];
-            let patch = match params.mode {
-                params::Mode::Smooth | params::Mode::Relief => {
-                    smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params)
-                        .map_err(|e| FillError::Hole { hole: li, reason: e.to_string() })?
-                }
-            };
+            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params)
+                .map_err(|e| FillError::Hole { hole: li, reason: e.to_string() })?;
+            let mut info = None;
+            if params.mode == params::Mode::Relief && !patch.new_positions.is_empty() {
+                let canceled = || ctl.is_canceled();
+                let (ri, _debug) = relief_fill::relief_fill(mesh, topo, &l.vertices, &mut patch, params, &canceled)
+                    .map_err(|reason| if ctl.is_canceled() { FillError::Canceled } else { FillError::Hole { hole: li, reason } })?;
+                info = Some(ri);
+            }
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             ctl.progress(Stage::CoarseFill, k as f64 / total as f64);
-            Ok(patch)
+            Ok((patch, info))
         })
         .collect();
 
@@ -169,7 +180,7 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     let mut out = mesh.clone();
     let mut holes = Vec::with_capacity(selected.len());
     for (&li, patch) in selected.iter().zip(patches) {
-        let patch = patch?;
+        let (patch, info) = patch?;
         let l = &loops[li];
         let offset = out.positions.len() as u32;
         for &p in &patch.new_positions {
@@ -184,7 +195,9 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             loop_index: li,
             boundary_edges: l.boundary_edges,
             area: l.area,
-            offset_radius: None,
+            offset_radius: info.as_ref().map(|i| i.offset_radius),
+            exemplar_area_ratio: info.as_ref().map(|i| i.area_ratio),
+            exemplars: info.as_ref().map(|i| i.exemplars),
             vertices_added: patch.new_positions.len(),
             faces_added: patch.faces.len(),
             stage_times: patch.stage_times,

@@ -71,11 +71,24 @@ impl<'de> Deserialize<'de> for HoleSelection {
     }
 }
 
+/// How the coarse surface S is smoothed (DESIGN §2.3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SmoothingMethod {
+    /// One implicit step `(I + t·L)P' = P` whose strength `t` is tied to the signature window,
+    /// so that relief at the pattern scale is fully removed from S.
+    #[default]
+    Implicit,
+    /// The thesis' explicit curvature flow, `iterations` steps of size `lambda`.
+    Explicit,
+}
+
 /// Coarse smoothing of the working domain (DESIGN §2.3).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Smoothing {
-    /// Curvature-flow iterations (thesis: 15). `0` picks them from the signature scale.
+    pub method: SmoothingMethod,
+    /// Explicit curvature-flow iterations (thesis: 15).
     pub iterations: usize,
     /// Step size λ of `P ← P + λ·L̂(P)`, in (0, 1].
     pub lambda: f64,
@@ -85,7 +98,7 @@ pub struct Smoothing {
 
 impl Default for Smoothing {
     fn default() -> Self {
-        Smoothing { iterations: 15, lambda: 0.5, relax_iterations: 5 }
+        Smoothing { method: SmoothingMethod::Implicit, iterations: 15, lambda: 0.5, relax_iterations: 5 }
     }
 }
 
@@ -157,6 +170,8 @@ pub struct FillParams {
     pub signature: Signature,
     pub search: Search,
     pub output: Output,
+    /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
+    pub debug_intermediates: bool,
 }
 
 /// A parameter value outside its documented range.

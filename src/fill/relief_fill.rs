@@ -1,0 +1,208 @@
+//! The relief completion of one hole (DESIGN §2): given the smooth fill's connectivity, build
+//! the working domain, the coarse surface S, the relief R = frames(S)ᵀ·(δO − δS), synthesize R
+//! into the hole, and reconstruct the hole's positions from δS + frames(S)·R.
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use nalgebra::Matrix2;
+
+use super::coarse::{coarse_surface, implicit_strength};
+use super::offset::{Domain, offset_domain};
+use super::params::FillParams;
+use super::smooth_fill::HolePatch;
+use super::synthesize::{ReliefState, SynthesisInput, synthesize};
+use super::StageTime;
+use crate::geometry::laplacian::{cotan_dirichlet_system, laplacian_coordinates_guarded};
+use crate::geometry::sparse::SpdSolver;
+use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
+use crate::mesh::topology::Topology;
+use crate::mesh::{Mesh, Vec3};
+
+/// What the relief step adds to a hole's report.
+#[derive(Clone, Debug, Default)]
+pub struct ReliefInfo {
+    pub offset_radius: f64,
+    pub area_ratio: f64,
+    pub exemplars: usize,
+    pub domain_vertices: usize,
+}
+
+/// Intermediate meshes for inspection (coarse S with its fill, relief magnitude per vertex).
+#[derive(Clone, Debug)]
+pub struct ReliefDebug {
+    pub coarse: Mesh,
+    pub relief: Vec<Vec3>,
+}
+
+/// Replaces the smooth positions of `patch`'s new vertices with relief-carrying ones.
+pub fn relief_fill(
+    mesh: &Mesh,
+    topo: &Topology,
+    loop_vertices: &[u32],
+    patch: &mut HolePatch,
+    params: &FillParams,
+    canceled: &(dyn Fn() -> bool + Sync),
+) -> Result<(ReliefInfo, Option<ReliefDebug>), String> {
+    let mut times = Vec::new();
+    let fill_area: f64 = patch
+        .faces
+        .iter()
+        .map(|f| {
+            let p = f.map(|v| if v >= patch.base { patch.new_positions[(v - patch.base) as usize] } else { mesh.positions[v as usize] });
+            0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm()
+        })
+        .sum();
+    let t = Instant::now();
+    let (dom, warns) = offset_domain(mesh, topo, loop_vertices, &patch.new_positions, &patch.faces, fill_area, params.offset_radius)
+        .map_err(|e| e.to_string())?;
+    patch.warnings.extend(warns);
+    times.push(StageTime { stage: "offset", seconds: t.elapsed().as_secs_f64() });
+    let nr = dom.n_region;
+    let nd = dom.positions.len();
+    let unit = {
+        let m = Mesh::new(dom.positions[..nr].to_vec(), dom.faces[..dom.n_region_faces].to_vec());
+        m.mean_edge_length()
+    };
+    let window = (params.signature.size - 1) as f64 * unit;
+
+    let t = Instant::now();
+    let s = coarse_surface(&dom, &params.smoothing, window).map_err(|e| e.to_string())?;
+    times.push(StageTime { stage: "smooth", seconds: t.elapsed().as_secs_f64() });
+    if canceled() {
+        return Err("canceled".into());
+    }
+
+    let t = Instant::now();
+    let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
+    let (delta_o, g1) = laplacian_coordinates_guarded(&dom.positions[..nr], &region_topo);
+    let (delta_s, g2) = laplacian_coordinates_guarded(&s, &dom.topology);
+    if g1 + g2 > 0 {
+        patch.warnings.push(format!("{} near-degenerate triangle(s) guarded in the Laplacians", g1 + g2));
+    }
+    times.push(StageTime { stage: "laplacian", seconds: t.elapsed().as_secs_f64() });
+
+    let t = Instant::now();
+    let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
+    let normals = vertex_normals(&s, &dom.topology);
+    let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
+    let jac = jacobian_world_to_uv(&normals, &s, &dom.topology, &uv);
+    let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
+    times.push(StageTime { stage: "parameterize", seconds: t.elapsed().as_secs_f64() });
+
+    let t = Instant::now();
+    let mut state = vec![ReliefState::Known; nd];
+    for v in nr..nd {
+        state[v] = ReliefState::Unknown;
+    }
+    for &v in dom.hole_loop.iter().chain(&dom.rim) {
+        state[v as usize] = ReliefState::Invalid;
+    }
+    let relief: Vec<Vec3> = (0..nd)
+        .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
+        .collect();
+    let order = hole_order(&dom);
+    let synth = synthesize(
+        SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief, state, unit },
+        &params.signature,
+        params.search,
+        &order,
+        canceled,
+    )
+    .map_err(|e| e.to_string())?;
+    times.push(StageTime { stage: "synthesize", seconds: t.elapsed().as_secs_f64() });
+
+    // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
+    let t = Instant::now();
+    let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();
+    let sys = cotan_dirichlet_system(&s, &dom.topology, &free);
+    let solver = sys.solver().map_err(|e| format!("reconstruction: {e}"))?;
+    let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth.relief[v] } else { Vec3::zeros() }).collect();
+    let mut x = dom.positions.clone();
+    sys.solve_into(&solver, &delta, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
+    // Drift removal: the low-pass of the hole must be the coarse fill's, carried to O's
+    // boundary by the harmonic extension of O − S (same matrix, δ = 0).
+    let mut d: Vec<Vec3> = (0..nd).map(|v| if v < nr { dom.positions[v] - s[v] } else { Vec3::zeros() }).collect();
+    let zeros = vec![Vec3::zeros(); nd];
+    sys.solve_into(&solver, &zeros, &mut d).map_err(|e| format!("reconstruction: {e}"))?;
+    let strength = implicit_strength(window);
+    let mut lp_trip: Vec<(usize, usize, f64)> = sys.lower.iter().map(|&(i, j, w)| (i, j, strength * w)).collect();
+    for (i, &a) in sys.areas.iter().enumerate() {
+        lp_trip.push((i, i, a));
+    }
+    let lowpass = SpdSolver::new(sys.dim(), &lp_trip).map_err(|e| format!("low-pass: {e}"))?;
+    let rhs: Vec<Vec3> = sys
+        .free_vertices
+        .iter()
+        .zip(&sys.areas)
+        .map(|(&v, &a)| (x[v as usize] - (s[v as usize] + d[v as usize])) * a)
+        .collect();
+    let drift = lowpass.solve(&rhs).map_err(|e| format!("low-pass: {e}"))?;
+    for (&v, e) in sys.free_vertices.iter().zip(drift) {
+        x[v as usize] -= e;
+    }
+    times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
+
+    let t = Instant::now();
+    relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
+    times.push(StageTime { stage: "relax", seconds: t.elapsed().as_secs_f64() });
+
+    patch.new_positions.copy_from_slice(&x[nr..]);
+    patch.stage_times.extend(times);
+    let debug = params.debug_intermediates.then(|| ReliefDebug {
+        coarse: Mesh::new(s.clone(), dom.faces.clone()),
+        relief: synth.relief.clone(),
+    });
+    Ok((
+        ReliefInfo { offset_radius: dom.radius, area_ratio: dom.area_ratio, exemplars: synth.exemplars, domain_vertices: nd },
+        debug,
+    ))
+}
+
+/// Hole vertices breadth-first from the loop inward (the thesis' spiral).
+fn hole_order(dom: &Domain) -> Vec<u32> {
+    let nr = dom.n_region as u32;
+    let mut seen = vec![false; dom.positions.len()];
+    let mut queue: VecDeque<u32> = VecDeque::new();
+    for &v in &dom.hole_loop {
+        seen[v as usize] = true;
+        queue.push_back(v);
+    }
+    let mut order = Vec::new();
+    while let Some(v) = queue.pop_front() {
+        for u in dom.topology.neighbors(v) {
+            if u >= nr && !seen[u as usize] {
+                seen[u as usize] = true;
+                order.push(u);
+                queue.push_back(u);
+            }
+        }
+    }
+    // vertices not reached through the loop (should not happen in a disk) go last
+    for v in nr..dom.positions.len() as u32 {
+        if !seen[v as usize] {
+            order.push(v);
+        }
+    }
+    order
+}
+
+/// Tangential relaxation of vertices `first..`: each moves half-way toward its neighbours'
+/// centroid, projected onto its tangent plane (DESIGN §2.8), so that faces compressed next to
+/// the anchors even out without flattening the relief.
+fn relax_tangential(x: &mut [Vec3], topo: &Topology, first: usize, iterations: usize) {
+    for _ in 0..iterations {
+        let normals = vertex_normals(x, topo);
+        let prev = x.to_vec();
+        for v in first..x.len() {
+            let nb = topo.neighbors(v as u32);
+            if nb.is_empty() {
+                continue;
+            }
+            let c = nb.iter().map(|&u| prev[u as usize]).sum::<Vec3>() / nb.len() as f64;
+            let d = c - prev[v];
+            let n = normals[v];
+            x[v] = prev[v] + (d - n * n.dot(&d)) * 0.5;
+        }
+    }
+}
