@@ -723,6 +723,11 @@ components:
           type: object
           additionalProperties: false
           properties:
+            method:
+              type: string
+              enum: [implicit, explicit]
+              default: implicit
+              description: '`implicit`: one step tied to the signature window; `explicit`: the thesis'' curvature flow (`iterations` × `lambda`).'
             iterations:
               type: integer
               minimum: 0
@@ -775,6 +780,10 @@ components:
             binary:
               type: boolean
               default: true
+        debug_intermediates:
+          type: boolean
+          default: false
+          description: Keep the pipeline's intermediate meshes (for inspection; no effect on the result).
   examples:
     QueuedJob:
       value:
@@ -796,10 +805,11 @@ components:
           mode: smooth
           holes: auto
           offset_radius: null
-          smoothing: {iterations: 15, lambda: 0.5, relax_iterations: 5}
+          smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: normal, weight: 0.5}
           search: fast
           output: {format: null, binary: true}
+          debug_intermediates: false
         input:
           name: scan-01.ply
           format: ply
@@ -840,10 +850,11 @@ components:
           mode: smooth
           holes: auto
           offset_radius: null
-          smoothing: {iterations: 15, lambda: 0.5, relax_iterations: 5}
+          smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: normal, weight: 0.5}
           search: fast
           output: {format: null, binary: true}
+          debug_intermediates: false
         input:
           name: scan-01.ply
           format: ply

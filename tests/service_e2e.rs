@@ -498,3 +498,32 @@ fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
         api.assert_no_5xx();
     });
 }
+
+/// openapi.yaml's `FillParams` names every field the Rust parameters have (the fill's
+/// parameters grow; the contract must follow). Checked on the serialized defaults.
+#[test]
+fn openapi_fill_params_cover_every_field() {
+    let spec = meshmend::service::api::OPENAPI_YAML;
+    // The schema's lines: from `    FillParams:` to the next schema (4 spaces) or section (2).
+    let block: Vec<&str> = spec
+        .lines()
+        .skip_while(|l| *l != "    FillParams:")
+        .skip(1)
+        .take_while(|l| l.is_empty() || l.starts_with("     "))
+        .collect();
+    assert!(!block.is_empty(), "FillParams schema not found");
+    let defaults = serde_json::to_value(meshmend::fill::FillParams::default()).unwrap();
+    fn keys(v: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
+        if let serde_json::Value::Object(m) = v {
+            for (k, v) in m {
+                out.push(format!("{prefix}{k}"));
+                keys(v, &format!("{prefix}{k}."), out);
+            }
+        }
+    }
+    let mut all = Vec::new();
+    keys(&defaults, "", &mut all);
+    let names: HashSet<String> = block.iter().filter_map(|l| l.trim_start().strip_suffix(':')).map(|s| s.to_string()).collect();
+    let missing: Vec<_> = all.iter().filter(|k| !names.contains(k.rsplit('.').next().unwrap())).collect();
+    assert!(missing.is_empty(), "FillParams fields missing from openapi.yaml: {missing:?}");
+}

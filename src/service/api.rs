@@ -344,7 +344,12 @@ async fn submit_inner(
         Ok((format, summary))
     })
     .await
-    .map_err(|e| Problem::internal(format!("validation task: {e}")))??;
+    .map_err(|e| {
+        // A reader that panics on some input is a bug, but the input is what triggers it:
+        // answer 422 rather than 500 (and log it loudly).
+        tracing::error!(error = %e, "the mesh reader failed unexpectedly");
+        Problem::new(Kind::InvalidMesh, "the mesh could not be read (the reader failed on this input)")
+    })??;
 
     let id = uuid::Uuid::now_v7().to_string();
     let ext = meshes::format_name(format);
