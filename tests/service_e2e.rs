@@ -527,3 +527,73 @@ fn openapi_fill_params_cover_every_field() {
     let missing: Vec<_> = all.iter().filter(|k| !names.contains(k.rsplit('.').next().unwrap())).collect();
     assert!(missing.is_empty(), "FillParams fields missing from openapi.yaml: {missing:?}");
 }
+
+/// With a grace period longer than the job, SIGTERM lets the running job finish before the
+/// process exits.
+#[test]
+fn sigterm_lets_a_running_job_finish_within_the_grace_period() {
+    let dir = tempfile::tempdir().unwrap();
+    let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "60"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "300")];
+    let server = ChildServer::start(dir.path(), &env);
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let id = rt.block_on(async {
+        let api = Api::new(&server.base);
+        let r = api.submit(to_ply(&holes_grid()), "g.ply", Some(SMOOTH)).await;
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        api.poll_until(&id, "running", |j| j["state"] == "running").await;
+        id
+    });
+    assert!(server.terminate(), "clean exit on SIGTERM");
+    let server = ChildServer::start(dir.path(), &[]);
+    rt.block_on(async {
+        let api = Api::new(&server.base);
+        let j = api.get(&format!("/v1/jobs/{id}")).await.json();
+        assert_eq!(j["state"], "succeeded", "finished before the exit: {j:#}");
+        assert_eq!(j["attempt"], 1);
+    });
+}
+
+/// A 160 MiB upload streams to disk: the server's peak memory stays far below the file size.
+#[test]
+fn big_upload_does_not_grow_server_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    // The worker rejects it from the header at once (vertex limit), so only the upload counts.
+    let env = [("MESHMEND_MAX_VERTICES", "1000")];
+    let server = ChildServer::start(dir.path(), &env);
+    let pid = server.child.id();
+    let vertices: u64 = 14_000_000; // 12 bytes each: 168 MB
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {vertices}\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n"
+    );
+    let total = header.len() as u64 + vertices * 12;
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let api = Api::new(&server.base);
+        let chunk = bytes::Bytes::from(vec![0u8; 1 << 20]);
+        let body_len = vertices * 12;
+        let chunks = body_len.div_ceil(1 << 20);
+        let head = futures::stream::once(futures::future::ready(Ok::<_, std::io::Error>(bytes::Bytes::from(header))));
+        let data = futures::stream::iter((0..chunks).map(move |i| {
+            let n = if i + 1 == chunks { (body_len - i * (1 << 20)) as usize } else { 1 << 20 };
+            Ok::<_, std::io::Error>(chunk.slice(..n))
+        }));
+        use futures::StreamExt;
+        let body = reqwest::Body::wrap_stream(head.chain(data));
+        let part = reqwest::multipart::Part::stream_with_length(body, total).file_name("big.ply");
+        let form = reqwest::multipart::Form::new().part("mesh", part);
+        let r = api.send("POST big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+        assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+        let j = r.json();
+        assert_eq!(j["input"]["bytes"], total);
+        assert_eq!(j["input"]["validated"], false, "above the inline-validation size");
+        let id = j["id"].as_str().unwrap().to_string();
+        let done = api.wait_terminal(&id).await;
+        assert_eq!(done["state"], "failed");
+        assert_eq!(done["error"]["code"], "mesh-too-large", "{done:#}");
+        api.assert_no_5xx();
+    });
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    if let Some(kb) = status.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()) {
+        assert!(kb < 64 * 1024, "server peak RSS {kb} kB during a {} MB upload", total >> 20);
+    }
+}
