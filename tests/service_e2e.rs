@@ -121,6 +121,12 @@ async fn bad_uploads_get_their_problem() {
     // Too large (upload bytes).
     let big = vec![b'#'; 2 << 20];
     api.submit(big, "big.obj", None).await.assert_problem(413, "upload-too-large");
+    // Too large, sent chunked (no Content-Length): caught while streaming.
+    let chunks = (0..32).map(|_| Ok::<_, std::io::Error>(bytes::Bytes::from(vec![b'#'; 64 * 1024])));
+    let part = reqwest::multipart::Part::stream(reqwest::Body::wrap_stream(futures::stream::iter(chunks))).file_name("big.obj");
+    let form = reqwest::multipart::Form::new().part("mesh", part);
+    let r = api.send("POST chunked big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    r.assert_problem(413, "upload-too-large");
     // Too many vertices.
     let many = to_ply(&grid_with_holes(30, &[(5, 5, 3)]));
     api.submit(many, "many.ply", None).await.assert_problem(422, "mesh-too-large");

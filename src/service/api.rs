@@ -305,8 +305,14 @@ async fn submit_inner(
                     n += chunk.len() as u64;
                     *received += chunk.len() as u64;
                     if n > cfg.max_upload_bytes {
-                        drop(field);
-                        drain(&mut mp, DRAIN_CAP).await;
+                        // Read (a bounded amount) on so the client sees the 413.
+                        let mut skipped = 0u64;
+                        while let Ok(Some(c)) = field.chunk().await {
+                            skipped += c.len() as u64;
+                            if skipped > DRAIN_CAP {
+                                break;
+                            }
+                        }
                         return Err(too_large());
                     }
                     w.write_all(&chunk).await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
