@@ -603,3 +603,69 @@ fn big_upload_does_not_grow_server_memory() {
         assert!(kb < 64 * 1024, "server peak RSS {kb} kB during a {} MB upload", total >> 20);
     }
 }
+
+/// The job store's lease and fencing rules, on the store directly (the PostgreSQL store will
+/// have to pass the same): a worker whose lease was reaped and re-claimed cannot record its
+/// outcome; the current one can; a handed-back attempt does not count.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn store_fences_stale_attempts() {
+    use meshmend::service::store::{self, Finish, Heartbeat, NewJob};
+    let dir = tempfile::tempdir().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("jobs.db").display());
+    let s = store::open(&url).await.unwrap();
+    let new = |id: &str| NewJob {
+        id: id.into(),
+        params: "{}".into(),
+        input_key: format!("jobs/{id}/input.ply"),
+        input_name: None,
+        input_format: "ply".into(),
+        input_bytes: 1,
+        input_summary: None,
+        max_attempts: 3,
+        now: 1_000,
+    };
+    let id = "0190b1d2-0000-7000-8000-000000000001";
+    assert!(s.insert(new(id), 10).await.unwrap());
+    let c1 = s.claim(2_000, "w1", 1_000).await.unwrap().unwrap();
+    assert_eq!((c1.id.as_str(), c1.attempt), (id, 1));
+    assert!(s.claim(2_000, "w2", 1_000).await.unwrap().is_none(), "claimed once");
+    assert_eq!(s.heartbeat(id, 1, 2_500, 1_000, Some("load"), 0.1).await.unwrap(), Heartbeat::Continue);
+    // w1 stalls; its lease (renewed to 3_500) expires and the reaper queues the job again.
+    assert!(s.reap(3_000, 0, "x").await.unwrap().is_empty());
+    assert_eq!(s.get(id).await.unwrap().unwrap().state, "running");
+    assert!(s.reap(4_000, 0, "x").await.unwrap().is_empty(), "re-queued, not terminal");
+    assert_eq!(s.get(id).await.unwrap().unwrap().state, "queued");
+    let c2 = s.claim(4_100, "w2", 1_000).await.unwrap().unwrap();
+    assert_eq!(c2.attempt, 2);
+    // The stale worker is fenced out of every write.
+    assert_eq!(s.heartbeat(id, 1, 4_200, 1_000, None, 0.5).await.unwrap(), Heartbeat::Lost);
+    let ok = |k: &str| Finish::Succeeded {
+        result_key: k.into(),
+        result_format: "ply".into(),
+        result_bytes: 1,
+        report: "{}".into(),
+        stage_seconds: "{}".into(),
+    };
+    assert!(!s.finish(id, 1, 4_300, 10, ok("stale")).await.unwrap());
+    assert!(s.finish(id, 2, 4_400, 10, ok("fresh")).await.unwrap());
+    let j = s.get(id).await.unwrap().unwrap();
+    assert_eq!((j.state.as_str(), j.result_key.as_deref(), j.expires_at), ("succeeded", Some("fresh"), Some(4_410)));
+
+    // Hand-back at shutdown: the attempt is given back.
+    let id2 = "0190b1d2-0000-7000-8000-000000000002";
+    assert!(s.insert(new(id2), 10).await.unwrap());
+    let c = s.claim(5_000, "w1", 1_000).await.unwrap().unwrap();
+    assert_eq!(c.attempt, 1);
+    assert!(s.finish(id2, 1, 5_100, 10, Finish::Release).await.unwrap());
+    assert_eq!(s.claim(5_200, "w1", 1_000).await.unwrap().unwrap().attempt, 1);
+    // A cancel request reaches the running worker through its heartbeat, and blocks success.
+    assert!(matches!(s.request_cancel(id2, 5_300, 10).await.unwrap(), store::Cancel::Requested(_)));
+    assert_eq!(s.heartbeat(id2, 1, 5_400, 1_000, None, 0.2).await.unwrap(), Heartbeat::CancelRequested);
+    assert!(!s.finish(id2, 1, 5_500, 10, ok("late")).await.unwrap());
+    assert!(s.finish(id2, 1, 5_500, 10, Finish::Canceled).await.unwrap());
+    assert_eq!(s.get(id2).await.unwrap().unwrap().state, "canceled");
+    // Queue depth is enforced by the insert itself.
+    assert!(s.insert(new("0190b1d2-0000-7000-8000-000000000003"), 1).await.unwrap());
+    assert!(!s.insert(new("0190b1d2-0000-7000-8000-000000000004"), 1).await.unwrap());
+    assert_eq!(s.count_queued().await.unwrap(), 1);
+}
