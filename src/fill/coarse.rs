@@ -11,19 +11,20 @@
 //! surface normal only, so the loop loses its relief without shrinking (curve-shortening would
 //! pull the loop inward and stretch the region's faces next to it).
 
-use super::fair::{FairError, fair_patch};
+use super::fair::{FairError, fair_patch, fair_with_data};
 use super::offset::Domain;
 use super::params::{Smoothing, SmoothingMethod};
-use crate::geometry::laplacian::{cotan_dirichlet_system, cotan_weights};
+use crate::geometry::laplacian::cotan_weights;
 use crate::geometry::sparse::SpdSolver;
 use crate::geometry::vertex_normals;
 use crate::mesh::topology::{NONE, Topology};
 use crate::mesh::Vec3;
 
-/// `t` of the implicit step for a window `window_length` wide: damps that wavelength to 5 %.
+/// `t` of the implicit bi-Laplacian step for a window `window_length` wide: damps that
+/// wavelength to 5 %: `1/(1 + t κ⁴) = 0.05 ⇔ t = 19/κ⁴`, κ = 2π/λ.
 pub fn implicit_strength(window_length: f64) -> f64 {
-    // 1/(1 + t k²) = 0.05  ⇔  t = 19 / k², k = 2π/λ
-    19.0 * window_length * window_length / (4.0 * std::f64::consts::PI * std::f64::consts::PI)
+    let k = 2.0 * std::f64::consts::PI / window_length.max(f64::MIN_POSITIVE);
+    19.0 / k.powi(4)
 }
 
 /// S positions for every vertex of the domain.
@@ -46,25 +47,9 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
         SmoothingMethod::Implicit => {
             let t = implicit_strength(window_length);
             smooth_loop_implicit(&mut s, &dom.hole_loop, &normals, t)?;
-            // interior of the region: (A + t Lc) x = A x0, loop and rim fixed
+            // interior of the region, loop and rim fixed
             let free: Vec<bool> = (0..nr).map(|v| !on_rim[v] && !on_loop[v]).collect();
-            let sys = cotan_dirichlet_system(region_pos, &region_topo, &free);
-            if sys.dim() > 0 {
-                let mut trip: Vec<(usize, usize, f64)> = sys.lower.iter().map(|&(i, j, w)| (i, j, t * w)).collect();
-                for (i, &a) in sys.areas.iter().enumerate() {
-                    trip.push((i, i, a));
-                }
-                let mut rhs: Vec<Vec3> =
-                    sys.free_vertices.iter().zip(&sys.areas).map(|(&v, &a)| region_pos[v as usize] * a).collect();
-                for &(row, b, val) in &sys.coupling {
-                    rhs[row as usize] -= s[b as usize] * (t * val);
-                }
-                let solver = SpdSolver::new(sys.dim(), &trip).map_err(|e| FairError::Solve(e.to_string()))?;
-                let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
-                for (&v, p) in sys.free_vertices.iter().zip(x) {
-                    s[v as usize] = p;
-                }
-            }
+            fair_with_data(&mut s, region_faces, &free, 1.0 / t)?;
         }
         SmoothingMethod::Explicit => {
             let (hw, _) = cotan_weights(region_pos, &region_topo);
@@ -107,22 +92,34 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
     Ok(all)
 }
 
-/// Implicit curve smoothing of the hole loop, `(M + t·K)x = M·x0` with `1/|e|` stiffness and
-/// half-edge-length masses, displacement kept along the surface normal.
+/// Implicit curve smoothing of the hole loop, `(M + t·K·M⁻¹·K)x = M·x0` with `1/|e|` stiffness
+/// K and half-edge-length masses M (the 4th-order filter of the region, along the curve),
+/// displacement kept along the surface normal.
 fn smooth_loop_implicit(s: &mut [Vec3], hole_loop: &[u32], normals: &[Vec3], t: f64) -> Result<(), FairError> {
     let m = hole_loop.len();
     let p = |i: usize| s[hole_loop[i % m] as usize];
     let len: Vec<f64> = (0..m).map(|i| (p(i + 1) - p(i)).norm().max(1e-300)).collect();
-    let mut trip = Vec::with_capacity(3 * m);
+    let mass: Vec<f64> = (0..m).map(|i| 0.5 * (len[(i + m - 1) % m] + len[i])).collect();
+    // K row i: (i-1: -1/l_{i-1}), (i: 1/l_{i-1} + 1/l_i), (i+1: -1/l_i)
+    let krow = |i: usize| -> [(usize, f64); 3] {
+        let (lp, ln) = (len[(i + m - 1) % m], len[i]);
+        [((i + m - 1) % m, -1.0 / lp), (i, 1.0 / lp + 1.0 / ln), ((i + 1) % m, -1.0 / ln)]
+    };
+    let mut trip = Vec::with_capacity(10 * m);
     let mut rhs = Vec::with_capacity(m);
     for i in 0..m {
-        let (lp, ln) = (len[(i + m - 1) % m], len[i]);
-        let mass = 0.5 * (lp + ln);
-        trip.push((i, i, mass + t * (1.0 / lp + 1.0 / ln)));
-        let j = (i + 1) % m;
-        let (r, c) = if j > i { (j, i) } else { (i, j) };
-        trip.push((r, c, -t / ln));
-        rhs.push(p(i) * mass);
+        trip.push((i, i, mass[i]));
+        rhs.push(p(i) * mass[i]);
+    }
+    for kk in 0..m {
+        let row = krow(kk);
+        for &(a, va) in &row {
+            for &(b, vb) in &row {
+                if b <= a {
+                    trip.push((a, b, t * va * vb / mass[kk]));
+                }
+            }
+        }
     }
     let solver = SpdSolver::new(m, &trip).map_err(|e| FairError::Solve(e.to_string()))?;
     let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;

@@ -25,6 +25,17 @@ pub enum FairError {
 /// a vertex adjacent to a free vertex, so that those Laplacians are complete).
 /// Returns the number of degenerate triangles the cotangent weights had to guard.
 pub fn fair_patch(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> Result<usize, FairError> {
+    fair_with_data(positions, faces, free, 0.0)
+}
+
+/// Bi-Laplacian smoothing with a data term: minimizes
+/// `Σ_k |(Lc·x)_k|² / A_k + data_weight · Σ_{i free} A_i·|x_i − x⁰_i|²`. With `data_weight = 1/t`
+/// it damps a wave of wavenumber κ by `1 / (1 + t·κ⁴)`: a much sharper low-pass than the
+/// Laplacian step `1 / (1 + t·κ²)`, which keeps a curved base (a sphere's curvature barely
+/// moves) while removing relief at the pattern scale. `data_weight = 0` is [`fair_patch`].
+/// Energy rows are taken only at vertices interior to the patch mesh (a boundary vertex's
+/// one-sided Laplacian would pull the surface inward).
+pub fn fair_with_data(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool], data_weight: f64) -> Result<usize, FairError> {
     let topo = Topology::build(positions.len(), faces)?;
     let (hw, guarded) = cotan_weights(positions, &topo);
     let areas = vertex_areas(positions, &topo);
@@ -55,7 +66,7 @@ pub fn fair_patch(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> 
     let mut rhs = vec![Vec3::zeros(); nfree];
     let mut row: Vec<(u32, f64)> = Vec::with_capacity(16);
     for k in 0..n as u32 {
-        if !in_energy[k as usize] {
+        if !in_energy[k as usize] || topo.is_boundary_vertex(k) {
             continue;
         }
         row.clear();
@@ -96,6 +107,16 @@ pub fn fair_patch(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> 
                 if fj != u32::MAX && fj <= fi {
                     triplets.push((fi as usize, fj as usize, li * lj * inv_a));
                 }
+            }
+        }
+    }
+    if data_weight > 0.0 {
+        for v in 0..n {
+            let fi = free_index[v];
+            if fi != u32::MAX {
+                let w = data_weight * areas[v].max(1e-12 * mean_area);
+                triplets.push((fi as usize, fi as usize, w));
+                rhs[fi as usize] += positions[v] * w;
             }
         }
     }

@@ -4,6 +4,7 @@ pub mod coarse;
 pub mod fair;
 pub mod offset;
 pub mod params;
+pub mod reconstruct;
 pub mod refine;
 pub mod relief_fill;
 pub mod select;

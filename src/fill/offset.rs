@@ -56,10 +56,11 @@ pub fn offset_domain(
     fill_faces: &[[u32; 3]],
     hole_area: f64,
     radius: Option<f64>,
+    min_radius: f64,
 ) -> Result<(Domain, Vec<String>), OffsetError> {
     let mut warnings = Vec::new();
     let hole_radius = (hole_area / std::f64::consts::PI).sqrt();
-    let search = radius.unwrap_or(0.0).max(4.0 * hole_radius) + 4.0 * mean_loop_edge(mesh, loop_vertices);
+    let search = radius.unwrap_or(0.0).max(4.0 * hole_radius).max(min_radius) + 4.0 * mean_loop_edge(mesh, loop_vertices);
     let dist = dijkstra(&mesh.positions, topo, loop_vertices, search);
     // Faces reached, keyed by their closest vertex's distance.
     let mut reached: Vec<(f64, u32)> = Vec::new();
@@ -91,7 +92,7 @@ pub fn offset_domain(
                 ));
                 r = reached.last().map_or(0.0, |x| x.0) * (1.0 + 1e-9) + 1e-300;
             }
-            r
+            r.max(min_radius)
         }
     };
     let r0 = r;

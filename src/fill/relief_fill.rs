@@ -7,14 +7,14 @@ use std::time::Instant;
 
 use nalgebra::Matrix2;
 
-use super::coarse::{coarse_surface, implicit_strength};
+use super::coarse::coarse_surface;
+use super::reconstruct::{drift_weight, reconstruct};
 use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisInput, synthesize};
 use super::StageTime;
 use crate::geometry::laplacian::{cotan_dirichlet_system, laplacian_coordinates_guarded};
-use crate::geometry::sparse::SpdSolver;
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, Vec3};
@@ -54,7 +54,13 @@ pub fn relief_fill(
         })
         .sum();
     let t = Instant::now();
-    let (dom, warns) = offset_domain(mesh, topo, loop_vertices, &patch.new_positions, &patch.faces, fill_area, params.offset_radius)
+    // The exemplar band must hold whole signature windows between the hole and the rim.
+    let loop_unit = {
+        let n = loop_vertices.len();
+        (0..n).map(|i| (mesh.positions[loop_vertices[(i + 1) % n] as usize] - mesh.positions[loop_vertices[i] as usize]).norm()).sum::<f64>() / n as f64
+    };
+    let min_radius = 2.0 * (params.signature.size - 1) as f64 * loop_unit;
+    let (dom, warns) = offset_domain(mesh, topo, loop_vertices, &patch.new_positions, &patch.faces, fill_area, params.offset_radius, min_radius)
         .map_err(|e| e.to_string())?;
     patch.warnings.extend(warns);
     times.push(StageTime { stage: "offset", seconds: t.elapsed().as_secs_f64() });
@@ -118,29 +124,15 @@ pub fn relief_fill(
     let sys = cotan_dirichlet_system(&s, &dom.topology, &free);
     let solver = sys.solver().map_err(|e| format!("reconstruction: {e}"))?;
     let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth.relief[v] } else { Vec3::zeros() }).collect();
-    let mut x = dom.positions.clone();
-    sys.solve_into(&solver, &delta, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
-    // Drift removal: the low-pass of the hole must be the coarse fill's, carried to O's
-    // boundary by the harmonic extension of O − S (same matrix, δ = 0).
+    // Reference low-pass surface: the coarse fill carried to O's boundary by the harmonic
+    // extension of O − S (Dirichlet solve with δ = 0).
     let mut d: Vec<Vec3> = (0..nd).map(|v| if v < nr { dom.positions[v] - s[v] } else { Vec3::zeros() }).collect();
     let zeros = vec![Vec3::zeros(); nd];
     sys.solve_into(&solver, &zeros, &mut d).map_err(|e| format!("reconstruction: {e}"))?;
-    let strength = implicit_strength(window);
-    let mut lp_trip: Vec<(usize, usize, f64)> = sys.lower.iter().map(|&(i, j, w)| (i, j, strength * w)).collect();
-    for (i, &a) in sys.areas.iter().enumerate() {
-        lp_trip.push((i, i, a));
-    }
-    let lowpass = SpdSolver::new(sys.dim(), &lp_trip).map_err(|e| format!("low-pass: {e}"))?;
-    let rhs: Vec<Vec3> = sys
-        .free_vertices
-        .iter()
-        .zip(&sys.areas)
-        .map(|(&v, &a)| (x[v as usize] - (s[v as usize] + d[v as usize])) * a)
-        .collect();
-    let drift = lowpass.solve(&rhs).map_err(|e| format!("low-pass: {e}"))?;
-    for (&v, e) in sys.free_vertices.iter().zip(drift) {
-        x[v as usize] -= e;
-    }
+    let reference: Vec<Vec3> = (0..nd).map(|v| s[v] + d[v]).collect();
+    let mut x = dom.positions.clone();
+    let mu = drift_weight(2.0 * window);
+    reconstruct(&sys, &delta, &reference, mu, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
     times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
 
     let t = Instant::now();

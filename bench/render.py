@@ -1,0 +1,34 @@
+#!/usr/bin/env python3
+"""Render filled meshes around a case's hole as height maps (relief along the base normal).
+
+usage: bench/render.py CASE_DIR OUT.png MESH.ply [MESH.ply ...]   (truth is drawn first)
+"""
+import json, os, sys
+import numpy as np
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "shared", "eval"))
+import meshlib  # noqa: E402
+
+case, out, meshes = sys.argv[1], sys.argv[2], sys.argv[3:]
+meta = json.load(open(os.path.join(case, "meta.json")))
+h = meta["holes"][0]
+c = np.array(h["center"])
+rad = h["radius"] * 1.8
+paths = [os.path.join(case, "truth.ply")] + meshes
+fig, axes = plt.subplots(1, len(paths), figsize=(5 * len(paths), 5))
+for ax, p in zip(np.atleast_1d(axes), paths):
+    V, F = meshlib.read_mesh(p)[:2]
+    V = np.asarray(V, float); F = np.asarray(F, int)
+    # local frame: normal = mean face normal near the hole
+    d = np.linalg.norm(V - c, axis=1)
+    near = d < rad
+    P = V[near] - c
+    u, s, vt = np.linalg.svd(P - P.mean(0), full_matrices=False)
+    e1, e2, n = vt[0], vt[1], vt[2]
+    X, Y, Z = (V - c) @ e1, (V - c) @ e2, (V - c) @ n
+    keep = np.all(near[F], axis=1)
+    ax.tripcolor(X, Y, F[keep], Z, shading="gouraud", cmap="viridis")
+    ax.set_aspect("equal"); ax.set_title(os.path.basename(p)); ax.axis("off")
+plt.tight_layout(); plt.savefig(out, dpi=70)

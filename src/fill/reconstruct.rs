@@ -1,0 +1,69 @@
+//! Reconstruction of the hole from Laplacian coordinates (DESIGN §2.8), with the
+//! low-frequency drift removed.
+//!
+//! The thesis solves the Dirichlet problem `Lc[I,I]·x_I = A_I·δ_I − Lc[I,B]·x_B`. Small biases
+//! in the synthesized δ integrate into a sinking or bulging fill (a Poisson solve amplifies
+//! wavelength λ by λ²). We instead minimize, over the hole vertices I,
+//!
+//! `Σ_{i∈I} |(Lc·x)_i − A_i·δ_i|² / A_i  +  μ · Σ_{i∈I} A_i·|x_i − r_i|²`
+//!
+//! where `r` is the reference low-pass surface (the coarse fill carried to O's boundary).
+//! A deviation of wavenumber k from the reference is kept with gain `k⁴ / (k⁴ + μ)`: relief at
+//! the pattern scale passes, low frequencies follow the coarse fill. With `μ = k_c⁴` the
+//! cut-off wavelength `2π/k_c` is twice the signature window. At μ = 0 this is exactly the
+//! thesis' Dirichlet solution (its normal equations). One sparse Cholesky factorization.
+
+use crate::geometry::laplacian::DirichletSystem;
+use crate::geometry::sparse::{SolveError, SpdSolver};
+use crate::mesh::Vec3;
+
+/// `μ` for a cut-off wavelength.
+pub fn drift_weight(cutoff_wavelength: f64) -> f64 {
+    let k = 2.0 * std::f64::consts::PI / cutoff_wavelength.max(f64::MIN_POSITIVE);
+    k.powi(4)
+}
+
+/// Solves for the free vertices of `sys` (whose weights and areas come from S) and writes them
+/// into `x` (whose fixed entries are the anchors). `delta` and `reference` are per vertex.
+pub fn reconstruct(
+    sys: &DirichletSystem,
+    delta: &[Vec3],
+    reference: &[Vec3],
+    mu: f64,
+    x: &mut [Vec3],
+) -> Result<(), SolveError> {
+    let n = sys.dim();
+    // Rows of Lc restricted to free columns, and b_i = A_i δ_i − Lc[i,B]·x_B.
+    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for &(i, j, w) in &sys.lower {
+        rows[i].push((j, w));
+        if i != j {
+            rows[j].push((i, w));
+        }
+    }
+    let mut b = sys.rhs(delta, x);
+    let _ = &mut b;
+    let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+    let mut rhs = vec![Vec3::zeros(); n];
+    for i in 0..n {
+        let inv_a = 1.0 / sys.areas[i].max(f64::MIN_POSITIVE);
+        let row = &rows[i];
+        for &(j, lj) in row {
+            rhs[j] += b[i] * (lj * inv_a);
+            for &(k, lk) in row {
+                if k <= j {
+                    trip.push((j, k, lj * lk * inv_a));
+                }
+            }
+        }
+        let v = sys.free_vertices[i] as usize;
+        trip.push((i, i, mu * sys.areas[i]));
+        rhs[i] += reference[v] * (mu * sys.areas[i]);
+    }
+    let solver = SpdSolver::new(n, &trip)?;
+    let sol = solver.solve(&rhs)?;
+    for (&v, p) in sys.free_vertices.iter().zip(sol) {
+        x[v as usize] = p;
+    }
+    Ok(())
+}
