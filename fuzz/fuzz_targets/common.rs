@@ -1,6 +1,7 @@
 //! Shared by the fuzz targets: read the input as `format` (known size and streaming), and
 //! when it reads, check that write → read → write is byte-identical.
 
+use meshmend::mesh::Mesh;
 use meshmend::mesh::io::{self, Format, MeshIoError, ReadLimits, WriteOptions};
 
 pub fn check(data: &[u8], format: Format) {
@@ -10,7 +11,7 @@ pub fn check(data: &[u8], format: Format) {
     let streamed = io::read_from(data, Some(format), &limits);
     let _ = io::read_bytes(data, None, &limits);
     match (&sized, &streamed) {
-        (Ok(a), Ok(b)) => assert_eq!(a, b, "sized and streamed reads differ"),
+        (Ok(a), Ok(b)) => assert!(same(a, b), "sized and streamed reads differ"),
         // The sized reader may refuse earlier (header counts against the file size).
         (Err(_), _) | (_, Err(_)) => {}
     }
@@ -27,4 +28,15 @@ pub fn check(data: &[u8], format: Format) {
         let second = io::write_bytes(&back, format, &opts).expect("second write");
         assert!(first == second, "write → read → write differs ({format}, binary={binary})");
     }
+}
+
+/// Bitwise equality (`Mesh`'s `PartialEq` says NaN != NaN, and NaN is a legal property value).
+fn same(a: &Mesh, b: &Mesh) -> bool {
+    let bits = |m: &Mesh| m.positions.iter().flat_map(|p| p.iter().map(|c| c.to_bits())).collect::<Vec<_>>();
+    bits(a) == bits(b)
+        && a.faces == b.faces
+        && a.vertex_props.len() == b.vertex_props.len()
+        && a.vertex_props.iter().zip(&b.vertex_props).all(|(p, q)| {
+            p.name == q.name && p.kind == q.kind && p.values.iter().map(|v| v.to_bits()).eq(q.values.iter().map(|v| v.to_bits()))
+        })
 }
