@@ -13,6 +13,73 @@ use meshmend::mesh::validate::prepare;
 
 const SMOOTH: &str = r#"{"mode": "smooth"}"#;
 
+/// Runs an async test `name(db)` twice: `name::sqlite` and `name::postgres` (the latter says
+/// it is skipped when `MESHMEND_TEST_POSTGRES_URL` is unset; each run gets a fresh schema).
+macro_rules! on_both_stores {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                super::$name(super::Db::Sqlite).await
+            }
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                if let Some(db) = super::Db::postgres(concat!(stringify!($name), "::postgres")).await {
+                    super::$name(db).await
+                }
+            }
+        }
+    )*};
+}
+
+/// The same for tests that drive child processes (no runtime of their own).
+macro_rules! on_both_stores_sync {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            #[test]
+            fn sqlite() {
+                super::$name(super::Db::Sqlite)
+            }
+            #[test]
+            fn postgres() {
+                if let Some(db) = super::Db::postgres_blocking(concat!(stringify!($name), "::postgres")) {
+                    super::$name(db)
+                }
+            }
+        }
+    )*};
+}
+
+on_both_stores!(
+    submit_poll_download_fills_every_hole,
+    bad_uploads_get_their_problem,
+    cancel_running_and_queued_jobs,
+    fifty_concurrent_submissions_all_finish,
+    queue_depth_limit_answers_503_with_retry_after,
+    health_readiness_metrics_and_healthcheck,
+    finished_results_expire,
+    large_uploads_are_validated_by_the_worker,
+    store_fences_stale_attempts,
+    api_keys_separate_tenants,
+    idempotency_key_returns_the_first_job,
+);
+
+on_both_stores_sync!(
+    killed_server_restarts_and_finishes_the_job,
+    sigterm_hands_the_running_job_back,
+    crash_with_no_attempts_left_fails_the_job_with_the_reason,
+    sigterm_lets_a_running_job_finish_within_the_grace_period,
+);
+
+/// `env` plus the job store's URL for a child server.
+fn with_db(db: &Db, env: &[(&str, &str)]) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = env.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    if let Some(u) = db.url() {
+        v.push(("MESHMEND_DATABASE_URL".into(), u));
+    }
+    v
+}
+
 fn holes_grid() -> TestMesh {
     grid_with_holes(24, &[(4, 4, 3), (14, 12, 4)])
 }
@@ -39,9 +106,8 @@ fn check_filled(bytes: &[u8], format: Format, original: &TestMesh) {
     assert_eq!(loops.len(), 1, "only the outer border remains");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn submit_poll_download_fills_every_hole() {
-    let srv = InProcess::start(|_| {}).await;
+async fn submit_poll_download_fills_every_hole(db: Db) {
+    let srv = InProcess::start_db(&db, |_| {}).await;
     let api = Api::new(&srv.base);
     let mesh = holes_grid();
     // The smooth mode: this test is about the service, not about which fill suits a grid.
@@ -99,9 +165,8 @@ async fn submit_poll_download_fills_every_hole() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_uploads_get_their_problem() {
-    let srv = InProcess::start(|a| {
+async fn bad_uploads_get_their_problem(db: Db) {
+    let srv = InProcess::start_db(&db, |a| {
         a.max_upload_bytes = 1 << 20;
         a.max_vertices = 400;
     })
@@ -166,10 +231,9 @@ async fn bad_uploads_get_their_problem() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_running_and_queued_jobs() {
+async fn cancel_running_and_queued_jobs(db: Db) {
     // One worker, and a pause at every stage so the job is observably running.
-    let srv = InProcess::start(|a| {
+    let srv = InProcess::start_db(&db, |a| {
         a.workers = Some(1);
         a.debug_stage_delay_ms = 400;
     })
@@ -214,9 +278,8 @@ async fn cancel_running_and_queued_jobs() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn fifty_concurrent_submissions_all_finish() {
-    let srv = InProcess::start(|a| a.workers = Some(2)).await;
+async fn fifty_concurrent_submissions_all_finish(db: Db) {
+    let srv = InProcess::start_db(&db, |a| a.workers = Some(2)).await;
     let api = Api::new(&srv.base);
     let mesh = grid_with_holes(10, &[(3, 3, 2)]);
     let body = to_ply(&mesh);
@@ -266,9 +329,8 @@ async fn fifty_concurrent_submissions_all_finish() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn queue_depth_limit_answers_503_with_retry_after() {
-    let srv = InProcess::start(|a| {
+async fn queue_depth_limit_answers_503_with_retry_after(db: Db) {
+    let srv = InProcess::start_db(&db, |a| {
         a.workers = Some(1);
         a.max_queue_depth = 1;
         a.debug_stage_delay_ms = 1000;
@@ -293,11 +355,10 @@ async fn queue_depth_limit_answers_503_with_retry_after() {
     srv.stop().await;
 }
 
-#[test]
-fn killed_server_restarts_and_finishes_the_job() {
+fn killed_server_restarts_and_finishes_the_job(db: Db) {
     let dir = tempfile::tempdir().unwrap();
     let env = [("MESHMEND_LEASE_SECONDS", "3"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "700")];
-    let server = ChildServer::start(dir.path(), &env);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let mesh = holes_grid();
     let id = rt.block_on(async {
@@ -310,7 +371,7 @@ fn killed_server_restarts_and_finishes_the_job() {
     });
     server.kill9();
 
-    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "3")]);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &[("MESHMEND_LEASE_SECONDS", "3")]));
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.wait_terminal(&id).await;
@@ -324,11 +385,10 @@ fn killed_server_restarts_and_finishes_the_job() {
     assert!(server.terminate(), "clean exit on SIGTERM");
 }
 
-#[test]
-fn sigterm_hands_the_running_job_back() {
+fn sigterm_hands_the_running_job_back(db: Db) {
     let dir = tempfile::tempdir().unwrap();
     let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "0"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "3000")];
-    let server = ChildServer::start(dir.path(), &env);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
         let api = Api::new(&server.base);
@@ -339,7 +399,7 @@ fn sigterm_hands_the_running_job_back() {
     });
     assert!(server.terminate(), "clean exit on SIGTERM");
 
-    let server = ChildServer::start(dir.path(), &[]);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &[]));
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.get(&format!("/v1/jobs/{id}")).await.json();
@@ -401,9 +461,8 @@ async fn routes_match_openapi() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn health_readiness_metrics_and_healthcheck() {
-    let srv = InProcess::start(|_| {}).await;
+async fn health_readiness_metrics_and_healthcheck(db: Db) {
+    let srv = InProcess::start_db(&db, |_| {}).await;
     let api = Api::new(&srv.base);
     assert_eq!(api.get("/healthz").await.json()["status"], "ok");
     assert_eq!(api.get("/readyz").await.json()["status"], "ready");
@@ -422,9 +481,8 @@ async fn health_readiness_metrics_and_healthcheck() {
     srv.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn finished_results_expire() {
-    let srv = InProcess::start(|a| {
+async fn finished_results_expire(db: Db) {
+    let srv = InProcess::start_db(&db, |a| {
         a.result_ttl_seconds = 1;
         a.lease_seconds = 1;
     })
@@ -444,9 +502,8 @@ async fn finished_results_expire() {
 
 /// Uploads above the inline-validation size are only sniffed at submission; the worker reads
 /// them, records the input summary, and fails a bad one with the reason (no retry).
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn large_uploads_are_validated_by_the_worker() {
-    let srv = InProcess::start(|a| a.inline_validation_bytes = 0).await;
+async fn large_uploads_are_validated_by_the_worker(db: Db) {
+    let srv = InProcess::start_db(&db, |a| a.inline_validation_bytes = 0).await;
     let api = Api::new(&srv.base);
     let mesh = grid_with_holes(10, &[(3, 3, 2)]);
     let r = api.submit(to_ply(&mesh), "late.ply", Some(SMOOTH)).await;
@@ -480,11 +537,10 @@ async fn large_uploads_are_validated_by_the_worker() {
 
 /// With one attempt allowed, a crash mid-job fails the job with `attempts-exhausted` once
 /// its lease expires: it never stays `running` forever.
-#[test]
-fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
+fn crash_with_no_attempts_left_fails_the_job_with_the_reason(db: Db) {
     let dir = tempfile::tempdir().unwrap();
     let env = [("MESHMEND_LEASE_SECONDS", "3"), ("MESHMEND_MAX_ATTEMPTS", "1"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000")];
-    let server = ChildServer::start(dir.path(), &env);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
         let api = Api::new(&server.base);
@@ -494,7 +550,7 @@ fn crash_with_no_attempts_left_fails_the_job_with_the_reason() {
         id
     });
     server.kill9();
-    let server = ChildServer::start(dir.path(), &[("MESHMEND_LEASE_SECONDS", "3")]);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &[("MESHMEND_LEASE_SECONDS", "3")]));
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.wait_terminal(&id).await;
@@ -536,11 +592,10 @@ fn openapi_fill_params_cover_every_field() {
 
 /// With a grace period longer than the job, SIGTERM lets the running job finish before the
 /// process exits.
-#[test]
-fn sigterm_lets_a_running_job_finish_within_the_grace_period() {
+fn sigterm_lets_a_running_job_finish_within_the_grace_period(db: Db) {
     let dir = tempfile::tempdir().unwrap();
     let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "60"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "300")];
-    let server = ChildServer::start(dir.path(), &env);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
         let api = Api::new(&server.base);
@@ -550,7 +605,7 @@ fn sigterm_lets_a_running_job_finish_within_the_grace_period() {
         id
     });
     assert!(server.terminate(), "clean exit on SIGTERM");
-    let server = ChildServer::start(dir.path(), &[]);
+    let server = ChildServer::start_env(dir.path(), &with_db(&db, &[]));
     rt.block_on(async {
         let api = Api::new(&server.base);
         let j = api.get(&format!("/v1/jobs/{id}")).await.json();
@@ -607,12 +662,12 @@ fn big_upload_does_not_grow_server_memory() {
 /// The job store's lease and fencing rules, on the store directly (the PostgreSQL store will
 /// have to pass the same): a worker whose lease was reaped and re-claimed cannot record its
 /// outcome; the current one can; a handed-back attempt does not count.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn store_fences_stale_attempts() {
-    use meshmend::service::store::{self, Finish, Heartbeat, NewJob};
+async fn store_fences_stale_attempts(db: Db) {
+    use meshmend::service::store::{self, Finish, Heartbeat, Insert, NewJob};
     let dir = tempfile::tempdir().unwrap();
-    let url = format!("sqlite://{}", dir.path().join("jobs.db").display());
+    let url = db.url().unwrap_or_else(|| format!("sqlite://{}", dir.path().join("jobs.db").display()));
     let s = store::open(&url).await.unwrap();
+    let inserted = |r: Insert| matches!(r, Insert::Inserted);
     let new = |id: &str| NewJob {
         id: id.into(),
         params: "{}".into(),
@@ -623,9 +678,13 @@ async fn store_fences_stale_attempts() {
         input_summary: None,
         max_attempts: 3,
         now: 1_000,
+        owner: "portal".into(),
+        idempotency_key: None,
+        request_fingerprint: None,
+        max_active: 0,
     };
     let id = "0190b1d2-0000-7000-8000-000000000001";
-    assert!(s.insert(new(id), 10).await.unwrap());
+    assert!(inserted(s.insert(new(id), 10).await.unwrap()));
     let c1 = s.claim(2_000, "w1", 1_000).await.unwrap().unwrap();
     assert_eq!((c1.id.as_str(), c1.attempt), (id, 1));
     assert!(s.claim(2_000, "w2", 1_000).await.unwrap().is_none(), "claimed once");
@@ -653,7 +712,7 @@ async fn store_fences_stale_attempts() {
 
     // Hand-back at shutdown: the attempt is given back.
     let id2 = "0190b1d2-0000-7000-8000-000000000002";
-    assert!(s.insert(new(id2), 10).await.unwrap());
+    assert!(inserted(s.insert(new(id2), 10).await.unwrap()));
     let c = s.claim(5_000, "w1", 1_000).await.unwrap().unwrap();
     assert_eq!(c.attempt, 1);
     assert!(s.finish(id2, 1, 5_100, 10, Finish::Release).await.unwrap());
@@ -665,7 +724,207 @@ async fn store_fences_stale_attempts() {
     assert!(s.finish(id2, 1, 5_500, 10, Finish::Canceled).await.unwrap());
     assert_eq!(s.get(id2).await.unwrap().unwrap().state, "canceled");
     // Queue depth is enforced by the insert itself.
-    assert!(s.insert(new("0190b1d2-0000-7000-8000-000000000003"), 1).await.unwrap());
-    assert!(!s.insert(new("0190b1d2-0000-7000-8000-000000000004"), 1).await.unwrap());
+    assert!(inserted(s.insert(new("0190b1d2-0000-7000-8000-000000000003"), 1).await.unwrap()));
+    assert!(matches!(s.insert(new("0190b1d2-0000-7000-8000-000000000004"), 1).await.unwrap(), Insert::QueueFull));
     assert_eq!(s.count_queued().await.unwrap(), 1);
+
+    // An idempotency key is unique per owner: the second insert returns the first job.
+    let keyed = |id: &str, owner: &str| NewJob {
+        owner: owner.into(),
+        idempotency_key: Some("k-1".into()),
+        request_fingerprint: Some("f".into()),
+        ..new(id)
+    };
+    let a = "0190b1d2-0000-7000-8000-00000000000a";
+    assert!(inserted(s.insert(keyed(a, "lab"), 10).await.unwrap()));
+    match s.insert(keyed("0190b1d2-0000-7000-8000-00000000000b", "lab"), 10).await.unwrap() {
+        Insert::Existing(j) => assert_eq!((j.id.as_str(), j.owner.as_str()), (a, "lab")),
+        other => panic!("expected the first job, got {other:?}"),
+    }
+    // Another owner may use the same key.
+    assert!(inserted(s.insert(keyed("0190b1d2-0000-7000-8000-00000000000c", "portal"), 10).await.unwrap()));
+    // The per-owner limit of active jobs.
+    let limited = |id: &str| NewJob { owner: "lab".into(), max_active: 2, ..new(id) };
+    assert!(inserted(s.insert(limited("0190b1d2-0000-7000-8000-00000000000d"), 10).await.unwrap()));
+    assert!(matches!(s.insert(limited("0190b1d2-0000-7000-8000-00000000000e"), 10).await.unwrap(), Insert::TooManyActive));
+    // Listing by owner.
+    let lab = s.list(Some("lab"), None, None, 10).await.unwrap();
+    assert_eq!(lab.len(), 2);
+    assert!(lab.iter().all(|j| j.owner == "lab"));
+    assert_eq!(s.list(None, None, None, 100).await.unwrap().len(), 6);
+
+    // Two workers racing for the queue never get the same job.
+    let fresh = if db.url().is_some() {
+        store::open(&url).await.unwrap()
+    } else {
+        s.clone()
+    };
+    let mut claimed = HashSet::new();
+    loop {
+        let (x, y) = tokio::join!(s.claim(9_000, "w1", 1_000), fresh.claim(9_000, "w2", 1_000));
+        let got: Vec<_> = [x.unwrap(), y.unwrap()].into_iter().flatten().collect();
+        if got.is_empty() {
+            break;
+        }
+        for c in got {
+            assert!(claimed.insert(c.id.clone()), "{} claimed twice", c.id);
+        }
+    }
+    assert_eq!(claimed.len(), 4, "every queued job claimed once");
+}
+
+const PORTAL: &str = "portal-token-0123456789";
+const LAB: &str = "lab-service-token-0123456789";
+const ADMIN: &str = "admin-token-0123456789";
+
+fn keys(a: &mut meshmend::service::ServeArgs) {
+    a.api_keys = Some(format!("portal:{PORTAL},lab-service:{LAB}:active=1:upload=200k,admin:{ADMIN}"));
+}
+
+/// API keys: no or a wrong key is 401 problem+json; a job belongs to the key that created it
+/// (another key gets 404 on every route, and does not see it in the list); the admin sees all;
+/// per-key limits (active jobs, upload size).
+async fn api_keys_separate_tenants(db: Db) {
+    let srv = InProcess::start_db(&db, |a| {
+        keys(a);
+        a.workers = Some(1);
+        a.debug_stage_delay_ms = 300;
+    })
+    .await;
+    let anon = Api::new(&srv.base);
+    let portal = anon.with_token(PORTAL);
+    let lab = anon.with_token(LAB);
+    let admin = anon.with_token(ADMIN);
+    let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
+
+    let r = anon.submit(body.clone(), "a.ply", Some(SMOOTH)).await;
+    let p = r.assert_problem(401, "unauthorized");
+    assert!(r.header("www-authenticate").unwrap().starts_with("Bearer"), "{p}");
+    anon.get("/v1/jobs").await.assert_problem(401, "unauthorized");
+    anon.with_token("not-a-key-0123456789").get("/v1/jobs").await.assert_problem(401, "unauthorized");
+    let r = anon.get_with("/v1/jobs", &[("authorization", &format!("Basic {PORTAL}"))]).await;
+    r.assert_problem(401, "unauthorized");
+    // Operations endpoints stay open.
+    assert_eq!(anon.get("/healthz").await.status, 200);
+    assert_eq!(anon.get("/openapi.yaml").await.status, 200);
+
+    let r = portal.submit(body.clone(), "p.ply", Some(SMOOTH)).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let pid = r.json()["id"].as_str().unwrap().to_string();
+    let r = lab.submit(body.clone(), "l.ply", Some(SMOOTH)).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let lid = r.json()["id"].as_str().unwrap().to_string();
+    // lab-service may have one active job: a second is 429 with Retry-After.
+    let r = lab.submit(body.clone(), "l2.ply", Some(SMOOTH)).await;
+    r.assert_problem(429, "too-many-jobs");
+    assert!(r.header("retry-after").is_some());
+    // lab-service's uploads are limited to 200 KiB.
+    lab.submit(vec![b'#'; 300 << 10], "big.obj", None).await.assert_problem(413, "upload-too-large");
+
+    // Another tenant's job does not exist for you.
+    for path in [format!("/v1/jobs/{pid}"), format!("/v1/jobs/{pid}/result")] {
+        lab.get(&path).await.assert_problem(404, "not-found");
+    }
+    lab.delete(&format!("/v1/jobs/{pid}")).await.assert_problem(404, "not-found");
+    portal.get(&format!("/v1/jobs/{lid}")).await.assert_problem(404, "not-found");
+    let mine = portal.get("/v1/jobs").await.json();
+    let ids: Vec<_> = mine["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect();
+    assert_eq!(ids, vec![pid.clone()]);
+    // The admin sees both.
+    let all = admin.get("/v1/jobs").await.json();
+    assert_eq!(all["jobs"].as_array().unwrap().len(), 2);
+    assert_eq!(admin.get(&format!("/v1/jobs/{lid}")).await.status, 200);
+    for (api, id) in [(&portal, &pid), (&lab, &lid)] {
+        let j = api.wait_terminal(id).await;
+        assert_eq!(j["state"], "succeeded", "{j:#}");
+        assert_eq!(api.get(&format!("/v1/jobs/{id}/result")).await.status, 200);
+    }
+    assert_eq!(admin.get(&format!("/v1/jobs/{pid}/result")).await.status, 200);
+    // The job finished, so lab-service may submit again.
+    assert_eq!(lab.submit(body.clone(), "l3.ply", Some(SMOOTH)).await.status, 202);
+    for a in [&anon, &portal, &lab, &admin] {
+        a.assert_no_5xx();
+    }
+    srv.stop().await;
+}
+
+/// `Idempotency-Key`: a retried submission returns the first job (no second job); the same
+/// key with other params is 422; keys are per tenant.
+async fn idempotency_key_returns_the_first_job(db: Db) {
+    let srv = InProcess::start_db(&db, keys).await;
+    let anon = Api::new(&srv.base);
+    let portal = anon.with_token(PORTAL);
+    let lab = anon.with_token(LAB);
+    let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
+    let key = [("idempotency-key", "\"scan-0042-upload\"")];
+    let first = portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
+    assert_eq!(first.status, 202, "{}", String::from_utf8_lossy(&first.body));
+    let id = first.json()["id"].as_str().unwrap().to_string();
+    let again = portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
+    assert_eq!(again.status, 202);
+    assert_eq!(again.json()["id"], id.as_str());
+    assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
+    assert_eq!(again.header("location").unwrap(), format!("/v1/jobs/{id}"));
+    // Different params (or mesh) under the same key: 422.
+    let p = portal.submit_with(body.clone(), "s.ply", Some(r#"{"mode": "smooth", "debug_intermediates": true}"#), &key).await;
+    p.assert_problem(422, "idempotency-key-reused");
+    let mut other = body.clone();
+    other.extend_from_slice(b"\n");
+    portal.submit_with(other, "s.ply", Some(SMOOTH), &key).await.assert_problem(422, "idempotency-key-reused");
+    // Another tenant's key space is its own.
+    let theirs = lab.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
+    assert_eq!(theirs.status, 202);
+    assert_ne!(theirs.json()["id"], id.as_str());
+    // A malformed key is a 400.
+    let bad = [("idempotency-key", "")];
+    portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &bad).await.assert_problem(400, "bad-request");
+    assert_eq!(portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(), 1, "one job for the portal");
+    let j = portal.wait_terminal(&id).await;
+    assert_eq!(j["state"], "succeeded", "{j:#}");
+    // The retry after completion still answers with the (finished) first job.
+    let late = portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
+    assert_eq!(late.json()["state"], "succeeded");
+    portal.assert_no_5xx();
+    lab.assert_no_5xx();
+    srv.stop().await;
+}
+
+/// With no keys the server refuses a non-loopback address and says why; CORS answers the
+/// configured origins' preflight.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn no_keys_means_loopback_only_and_cors_follows_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut a = args(dir.path());
+    a.bind = "0.0.0.0:0".parse().unwrap();
+    let err = match meshmend::service::start(meshmend::service::Config::from_args(&a).unwrap()).await {
+        Ok(_) => panic!("started on 0.0.0.0 without keys"),
+        Err(e) => e,
+    };
+    assert!(err.contains("MESHMEND_API_KEYS") && err.contains("loopback"), "{err}");
+    // With keys it may listen anywhere (checked on the wildcard address, reached on loopback).
+    keys(&mut a);
+    let srv = meshmend::service::start(meshmend::service::Config::from_args(&a).unwrap()).await.unwrap();
+    srv.shutdown().await;
+
+    let srv = InProcess::start(|a| a.cors_origins = Some("https://portal.example.com".into())).await;
+    let http = reqwest::Client::new();
+    let pre = http
+        .request(reqwest::Method::OPTIONS, format!("{}/v1/jobs", srv.base))
+        .header("origin", "https://portal.example.com")
+        .header("access-control-request-method", "POST")
+        .header("access-control-request-headers", "authorization,idempotency-key")
+        .send()
+        .await
+        .unwrap();
+    assert!(pre.status().is_success(), "{}", pre.status());
+    let h = pre.headers();
+    assert_eq!(h["access-control-allow-origin"], "https://portal.example.com");
+    let allowed = h["access-control-allow-headers"].to_str().unwrap().to_ascii_lowercase();
+    assert!(allowed.contains("authorization") && allowed.contains("idempotency-key"), "{allowed}");
+    let r = http.get(format!("{}/v1/jobs", srv.base)).header("origin", "https://portal.example.com").send().await.unwrap();
+    assert_eq!(r.headers()["access-control-allow-origin"], "https://portal.example.com");
+    assert!(r.headers()["access-control-expose-headers"].to_str().unwrap().to_ascii_lowercase().contains("location"));
+    let r = http.get(format!("{}/v1/jobs", srv.base)).header("origin", "https://evil.example.com").send().await.unwrap();
+    assert!(r.headers().get("access-control-allow-origin").is_none());
+    srv.stop().await;
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 use axum::Router;
 use axum::body::Body;
 use axum::extract::multipart::{Multipart, MultipartRejection};
-use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Query, Request, State};
+use axum::extract::{DefaultBodyLimit, Extension, MatchedPath, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -16,8 +16,9 @@ use axum::routing::{MethodRouter, get};
 use serde_json::{Value, json};
 use tokio::io::AsyncWriteExt;
 
+use super::auth::Caller;
 use super::problem::{Kind, Problem};
-use super::store::{Cancel, JobRow, NewJob, STATES};
+use super::store::{Cancel, Insert, JobRow, NewJob, STATES};
 use super::{AppState, blobs, meshes, now_ms, rfc3339};
 use crate::fill::FillParams;
 
@@ -58,10 +59,83 @@ pub fn router(st: AppState) -> Router {
     for (path, _, mr) in routes() {
         r = r.route(path, mr);
     }
-    r.route_layer(middleware::from_fn_with_state(st.clone(), track))
+    let r = r
+        .route_layer(middleware::from_fn_with_state(st.clone(), authenticate))
+        .route_layer(middleware::from_fn_with_state(st.clone(), track))
         .fallback(no_route)
-        .method_not_allowed_fallback(method_not_allowed)
-        .with_state(st)
+        .method_not_allowed_fallback(method_not_allowed);
+    let cors = cors_layer(&st.cfg.cors_origins);
+    let r = r.with_state(st);
+    match cors {
+        Some(c) => r.layer(c),
+        None => r,
+    }
+}
+
+/// CORS for the browser portal: the configured origins (or `*`), the methods and headers the
+/// API uses, and the response headers a page needs to read (Location, ETag, …).
+fn cors_layer(origins: &[String]) -> Option<tower_http::cors::CorsLayer> {
+    use tower_http::cors::{AllowOrigin, CorsLayer};
+    if origins.is_empty() {
+        return None;
+    }
+    let allow = if origins.iter().any(|o| o == "*") {
+        AllowOrigin::any()
+    } else {
+        AllowOrigin::list(origins.iter().filter_map(|o| HeaderValue::from_str(o).ok()))
+    };
+    Some(
+        CorsLayer::new()
+            .allow_origin(allow)
+            .allow_methods([axum::http::Method::GET, axum::http::Method::POST, axum::http::Method::DELETE])
+            .allow_headers([
+                header::AUTHORIZATION,
+                header::CONTENT_TYPE,
+                header::IF_NONE_MATCH,
+                header::HeaderName::from_static("idempotency-key"),
+            ])
+            .expose_headers([
+                header::LOCATION,
+                header::RETRY_AFTER,
+                header::ETAG,
+                header::CONTENT_DISPOSITION,
+                header::HeaderName::from_static("idempotent-replayed"),
+            ])
+            .max_age(std::time::Duration::from_secs(600)),
+    )
+}
+
+/// Bearer-token check for `/v1/…`; sets the [`Caller`] extension. With no keys configured
+/// every caller is `anonymous` and sees every job (the server then listens on loopback only).
+async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) -> Response {
+    if !req.uri().path().starts_with("/v1/") {
+        return next.run(req).await;
+    }
+    let keys = &st.cfg.keys;
+    let caller = if keys.is_empty() {
+        Caller::anonymous(st.cfg.key_max_active_jobs)
+    } else {
+        let value = req.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok());
+        let token = value.and_then(|v| {
+            let (scheme, token) = v.trim().split_once(' ')?;
+            scheme.eq_ignore_ascii_case("bearer").then(|| token.trim())
+        });
+        match (value, token) {
+            (None, _) => {
+                return Problem::new(Kind::Unauthorized, "an API key is required: send `Authorization: Bearer TOKEN`")
+                    .into_response();
+            }
+            (Some(_), None) => {
+                return Problem::new(Kind::Unauthorized, "the Authorization header must be `Bearer TOKEN`").into_response();
+            }
+            (Some(_), Some(t)) => match keys.verify(t) {
+                Some(c) => c,
+                None => return Problem::new(Kind::Unauthorized, "the API key is not valid").into_response(),
+            },
+        }
+    };
+    req.extensions_mut().insert(caller);
+    next.run(req).await
 }
 
 async fn track(State(st): State<AppState>, req: Request, next: Next) -> Response {
@@ -158,11 +232,32 @@ fn valid_id(id: &str) -> bool {
     uuid::Uuid::parse_str(id).is_ok() && id.len() == 36
 }
 
-async fn load_job(st: &AppState, id: &str) -> Result<JobRow, Problem> {
+/// The job `id` if it exists and `caller` may see it; another key's job is a 404 like a
+/// missing one (its existence is not revealed).
+async fn load_job(st: &AppState, id: &str, caller: &Caller) -> Result<JobRow, Problem> {
     if !valid_id(id) {
         return Err(Problem::not_found(format!("no job `{id}`")));
     }
-    st.store.get(id).await?.ok_or_else(|| Problem::not_found(format!("no job `{id}`")))
+    match st.store.get(id).await? {
+        Some(j) if caller.may_see(&j.owner) => Ok(j),
+        _ => Err(Problem::not_found(format!("no job `{id}`"))),
+    }
+}
+
+/// The `Idempotency-Key` header: 1 to 255 visible ASCII characters.
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
+    let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
+    let s = v.to_str().ok().map(|s| s.trim()).unwrap_or("");
+    // The draft's value is a structured-field string ("…"); a bare token is accepted too.
+    let s = s.strip_prefix('"').and_then(|x| x.strip_suffix('"')).unwrap_or(s);
+    if s.is_empty() || s.len() > 255 || !s.bytes().all(|b| (0x21..=0x7e).contains(&b)) {
+        return Err(Problem::new(Kind::BadRequest, "`Idempotency-Key` must be 1 to 255 visible ASCII characters"));
+    }
+    Ok(Some(s.to_string()))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 // ---- submit ---------------------------------------------------------------------------
@@ -207,10 +302,15 @@ fn multipart_problem(e: axum::extract::multipart::MultipartError) -> Problem {
 
 const DRAIN_CAP: u64 = 32 << 20;
 
-async fn submit(State(st): State<AppState>, headers: HeaderMap, mp: Result<Multipart, MultipartRejection>) -> ApiResult {
+async fn submit(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    headers: HeaderMap,
+    mp: Result<Multipart, MultipartRejection>,
+) -> ApiResult {
     let t0 = Instant::now();
     let mut received = 0u64;
-    let r = submit_inner(&st, &headers, mp, &mut received).await;
+    let r = submit_inner(&st, &caller, &headers, mp, &mut received).await;
     let outcome = match &r {
         Ok(_) => "accepted".to_string(),
         Err(p) => p.code.clone(),
@@ -221,6 +321,7 @@ async fn submit(State(st): State<AppState>, headers: HeaderMap, mp: Result<Multi
 
 async fn submit_inner(
     st: &AppState,
+    caller: &Caller,
     headers: &HeaderMap,
     mp: Result<Multipart, MultipartRejection>,
     received: &mut u64,
@@ -230,14 +331,15 @@ async fn submit_inner(
         return Err(Problem::new(Kind::ShuttingDown, "the server is shutting down; retry on another instance or later")
             .with_retry_after(5));
     }
+    let idem = idempotency_key(headers)?;
+    let max_upload = caller.max_upload.map_or(cfg.max_upload_bytes, |k| k.min(cfg.max_upload_bytes));
     let mut mp = mp.map_err(|e| {
         Problem::new(Kind::BadRequest, format!("expected a multipart/form-data body with a `mesh` part: {}", e.body_text()))
     })?;
-    let too_large = || {
-        Problem::new(Kind::UploadTooLarge, format!("the upload is larger than the limit of {} bytes", cfg.max_upload_bytes))
-    };
+    let too_large =
+        || Problem::new(Kind::UploadTooLarge, format!("the upload is larger than the limit of {max_upload} bytes"));
     let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
-    if declared.is_some_and(|len| len > cfg.max_upload_bytes.saturating_add(64 * 1024)) {
+    if declared.is_some_and(|len| len > max_upload.saturating_add(64 * 1024)) {
         drain(&mut mp, DRAIN_CAP).await;
         return Err(too_large());
     }
@@ -249,6 +351,11 @@ async fn submit_inner(
 
     let mut params: Option<FillParams> = None;
     let mut mesh: Option<(Scratch, Option<String>, u64)> = None;
+    // Fingerprint of the mesh bytes, for a retried Idempotency-Key (only computed with one).
+    let mut mesh_hash = idem.as_ref().map(|_| {
+        use sha2::Digest;
+        sha2::Sha256::new()
+    });
     loop {
         let field = match mp.next_field().await {
             Ok(Some(f)) => f,
@@ -304,7 +411,7 @@ async fn submit_inner(
                     };
                     n += chunk.len() as u64;
                     *received += chunk.len() as u64;
-                    if n > cfg.max_upload_bytes {
+                    if n > max_upload {
                         // Read (a bounded amount) on so the client sees the 413.
                         let mut skipped = 0u64;
                         while let Ok(Some(c)) = field.chunk().await {
@@ -314,6 +421,9 @@ async fn submit_inner(
                             }
                         }
                         return Err(too_large());
+                    }
+                    if let Some(h) = mesh_hash.as_mut() {
+                        sha2::Digest::update(h, &chunk);
                     }
                     w.write_all(&chunk).await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
                 }
@@ -357,6 +467,13 @@ async fn submit_inner(
         Problem::new(Kind::InvalidMesh, "the mesh could not be read (the reader failed on this input)")
     })??;
 
+    let params_json = serde_json::to_string(&params).unwrap_or_else(|_| "{}".into());
+    let fingerprint = mesh_hash.map(|h| {
+        use sha2::Digest;
+        let mesh = hex(&h.finalize());
+        let p = hex(&sha2::Sha256::digest(params_json.as_bytes()));
+        hex(&sha2::Sha256::digest(format!("params:{p}\nmesh:{mesh}").as_bytes()))
+    });
     let id = uuid::Uuid::now_v7().to_string();
     let ext = meshes::format_name(format);
     let key = blobs::input_key(&id, ext);
@@ -365,7 +482,7 @@ async fn submit_inner(
     guard.0 = None;
     let job = NewJob {
         id: id.clone(),
-        params: serde_json::to_string(&params).unwrap_or_else(|_| "{}".into()),
+        params: params_json,
         input_key: key,
         input_name: file_name.map(|n| n.chars().take(255).collect()),
         input_format: ext.to_string(),
@@ -373,13 +490,48 @@ async fn submit_inner(
         input_summary: summary,
         max_attempts: cfg.max_attempts as i64,
         now: now_ms(),
+        owner: caller.name.clone(),
+        idempotency_key: idem.clone(),
+        request_fingerprint: fingerprint.clone(),
+        max_active: caller.max_active.min(i64::MAX as u64) as i64,
     };
     let inserted = st.store.insert(job, cfg.max_queue_depth as i64).await;
     match inserted {
-        Ok(true) => {}
-        Ok(false) => {
+        Ok(Insert::Inserted) => {}
+        Ok(Insert::QueueFull) => {
             let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
             return Err(queue_full(cfg.max_queue_depth as i64));
+        }
+        Ok(Insert::TooManyActive) => {
+            let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
+            return Err(Problem::new(
+                Kind::TooManyJobs,
+                format!("the API key `{}` already has {} jobs queued or running; retry when one has finished", caller.name, caller.max_active),
+            )
+            .with_retry_after(10));
+        }
+        Ok(Insert::Existing(first)) => {
+            // A retry of a request already accepted: answer with the first job, if it is the
+            // same request (draft-ietf-httpapi-idempotency-key-header: 422 otherwise).
+            let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
+            if first.request_fingerprint != fingerprint {
+                return Err(Problem::new(
+                    Kind::IdempotencyKeyReused,
+                    format!(
+                        "the Idempotency-Key was already used for job {} with different params or a different mesh",
+                        first.id
+                    ),
+                ));
+            }
+            tracing::info!(job = %first.id, "idempotent retry: answering with the first job");
+            let mut resp = json_response(StatusCode::ACCEPTED, &job_json(&first));
+            let h = resp.headers_mut();
+            if let Ok(v) = HeaderValue::from_str(&job_href(&first.id)) {
+                h.insert(header::LOCATION, v);
+            }
+            h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+            h.insert("idempotent-replayed", HeaderValue::from_static("true"));
+            return Ok(resp);
         }
         Err(e) => {
             let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
@@ -404,8 +556,8 @@ fn queue_full(queued: i64) -> Problem {
 
 // ---- read, list, cancel -----------------------------------------------------------------
 
-async fn get_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult {
-    let j = load_job(&st, &id).await?;
+async fn get_job(State(st): State<AppState>, Extension(caller): Extension<Caller>, Path(id): Path<String>) -> ApiResult {
+    let j = load_job(&st, &id, &caller).await?;
     let mut resp = json_response(StatusCode::OK, &job_json(&j));
     if matches!(j.state.as_str(), "queued" | "running") {
         resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
@@ -413,7 +565,10 @@ async fn get_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResul
     Ok(resp)
 }
 
-async fn list_jobs(State(st): State<AppState>, q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>) -> ApiResult {
+async fn list_jobs(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>) -> ApiResult {
     let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
     let state = match q.get("state").map(|s| s.as_str()) {
         None => None,
@@ -437,7 +592,8 @@ async fn list_jobs(State(st): State<AppState>, q: Result<Query<HashMap<String, S
             _ => return Err(Problem::new(Kind::BadRequest, format!("`limit` must be an integer in 1..=100; got `{l}`"))),
         },
     };
-    let mut rows = st.store.list(state.as_deref(), cursor.as_deref(), limit + 1).await?;
+    let owner = if caller.admin { None } else { Some(caller.name.as_str()) };
+    let mut rows = st.store.list(owner, state.as_deref(), cursor.as_deref(), limit + 1).await?;
     let more = rows.len() as i64 > limit;
     rows.truncate(limit as usize);
     let next = if more { rows.last().map(|r| r.id.clone()) } else { None };
@@ -445,10 +601,8 @@ async fn list_jobs(State(st): State<AppState>, q: Result<Query<HashMap<String, S
     Ok(json_response(StatusCode::OK, &json!({ "jobs": jobs, "next_cursor": next })))
 }
 
-async fn delete_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult {
-    if !valid_id(&id) {
-        return Err(Problem::not_found(format!("no job `{id}`")));
-    }
+async fn delete_job(State(st): State<AppState>, Extension(caller): Extension<Caller>, Path(id): Path<String>) -> ApiResult {
+    load_job(&st, &id, &caller).await?;
     let ttl = st.cfg.result_ttl.as_millis() as i64;
     let now = now_ms();
     match st.store.request_cancel(&id, now, ttl).await? {
@@ -457,7 +611,7 @@ async fn delete_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiRe
             st.blobs.delete_prefix(&blobs::job_prefix(&id)).await?;
             st.store.mark_purged(&id, now).await?;
             tracing::info!(job = %id, "canceled while queued");
-            let j = load_job(&st, &id).await?;
+            let j = load_job(&st, &id, &caller).await?;
             Ok(json_response(StatusCode::OK, &job_json(&j)))
         }
         Cancel::Requested(j) => {
@@ -468,7 +622,7 @@ async fn delete_job(State(st): State<AppState>, Path(id): Path<String>) -> ApiRe
         Cancel::Finished(_) => {
             st.blobs.delete_prefix(&blobs::job_prefix(&id)).await?;
             st.store.mark_purged(&id, now).await?;
-            let j = load_job(&st, &id).await?;
+            let j = load_job(&st, &id, &caller).await?;
             Ok(json_response(StatusCode::OK, &job_json(&j)))
         }
     }
@@ -491,12 +645,13 @@ fn download_name(input_name: Option<&str>, ext: &str) -> String {
 
 async fn get_result(
     State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     headers: HeaderMap,
     q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult {
     let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
-    let j = load_job(&st, &id).await?;
+    let j = load_job(&st, &id, &caller).await?;
     let want = match q.get("format") {
         None => None,
         Some(f) => Some(meshes::parse_format(f).ok_or_else(|| {
@@ -545,7 +700,7 @@ async fn get_result(
         let binary = FillParams::from_json(&j.params).map(|p| p.output.binary).unwrap_or(true);
         let max_vertices = usize::MAX / 8;
         let converted = tokio::task::spawn_blocking(move || -> Result<(), Problem> {
-            let mesh = crate::mesh::io::read_path(&src, &meshes::limits(max_vertices))
+            let mesh = crate::mesh::io::read_path(src.path(), &meshes::limits(max_vertices))
                 .map_err(|e| Problem::internal(format!("reading the result: {e}")))?;
             crate::mesh::io::write_path(&mesh, &out2, format, &crate::mesh::io::WriteOptions { binary })
                 .map_err(|e| Problem::new(Kind::BadRequest, format!("the result cannot be written as {ext}: {e}")))

@@ -69,6 +69,40 @@ pub struct ServeArgs {
     #[arg(long)]
     pub healthcheck: bool,
 
+    /// API keys, `name:TOKEN[,name:TOKEN…]` (an entry may add `:active=N:upload=BYTES`).
+    /// With no keys the server refuses to listen on a non-loopback address.
+    #[arg(long, env = "MESHMEND_API_KEYS", hide_env_values = true)]
+    pub api_keys: Option<String>,
+
+    /// A file of API keys, one `name:TOKEN[:active=N][:upload=BYTES]` a line (`#` comments).
+    #[arg(long, env = "MESHMEND_API_KEYS_FILE")]
+    pub api_keys_file: Option<PathBuf>,
+
+    /// Names of the keys that see every job (besides a key named `admin`), comma-separated.
+    #[arg(long, env = "MESHMEND_ADMIN_KEYS")]
+    pub admin_keys: Option<String>,
+
+    /// Most jobs one key may have queued or running at once (0: no limit but the queue
+    /// depth); an entry's `active=N` overrides it.
+    #[arg(long, env = "MESHMEND_KEY_MAX_ACTIVE_JOBS", default_value_t = 0)]
+    pub key_max_active_jobs: u64,
+
+    /// Browser origins allowed by CORS, comma-separated (`https://portal.example.com`), or
+    /// `*`; none by default (no CORS headers).
+    #[arg(long, env = "MESHMEND_CORS_ORIGINS")]
+    pub cors_origins: Option<String>,
+
+    /// Blob storage: unset for the local folder (`blobs/` in the data folder), or
+    /// `s3://BUCKET[/PREFIX]` for an S3-compatible object store (credentials and region from
+    /// the standard `AWS_*` variables).
+    #[arg(long, env = "MESHMEND_BLOB_URL")]
+    pub blob_url: Option<String>,
+
+    /// Endpoint of an S3-compatible store (MinIO, Ceph, moto…), e.g. `http://127.0.0.1:9000`;
+    /// unset for AWS itself.
+    #[arg(long, env = "MESHMEND_S3_ENDPOINT")]
+    pub s3_endpoint: Option<String>,
+
     /// Testing aid: sleep this long at every stage change of the pipeline (never set it in
     /// production). Lets tests observe and interrupt a running job.
     #[arg(long, env = "MESHMEND_DEBUG_STAGE_DELAY_MS", default_value_t = 0, hide = true)]
@@ -91,6 +125,11 @@ pub struct Config {
     pub inline_validation_bytes: u64,
     pub shutdown_grace: Duration,
     pub debug_stage_delay: Duration,
+    pub keys: std::sync::Arc<super::auth::Keys>,
+    pub key_max_active_jobs: u64,
+    pub cors_origins: Vec<String>,
+    pub blob_url: Option<String>,
+    pub s3_endpoint: Option<String>,
 }
 
 impl Config {
@@ -109,6 +148,20 @@ impl Config {
             Some(u) if !u.trim().is_empty() => u.trim().to_string(),
             _ => format!("sqlite://{}", a.data_dir.join("meshmend.db").display()),
         };
+        let file = match &a.api_keys_file {
+            Some(p) => Some(
+                std::fs::read_to_string(p).map_err(|e| format!("MESHMEND_API_KEYS_FILE {}: {e}", p.display()))?,
+            ),
+            None => None,
+        };
+        let admins: Vec<String> = list(a.admin_keys.as_deref());
+        let keys = super::auth::Keys::parse(a.api_keys.as_deref(), file.as_deref(), &admins, a.key_max_active_jobs)?;
+        let blob_url = a.blob_url.as_ref().map(|u| u.trim().to_string()).filter(|u| !u.is_empty());
+        if let Some(u) = &blob_url
+            && !u.starts_with("s3://")
+        {
+            return Err(format!("MESHMEND_BLOB_URL `{u}`: only s3://BUCKET[/PREFIX] is supported (unset it for the local folder)"));
+        }
         Ok(Config {
             bind: a.bind,
             data_dir: a.data_dir.clone(),
@@ -123,6 +176,11 @@ impl Config {
             inline_validation_bytes: a.inline_validation_bytes,
             shutdown_grace: Duration::from_secs(a.shutdown_grace_seconds),
             debug_stage_delay: Duration::from_millis(a.debug_stage_delay_ms),
+            keys: std::sync::Arc::new(keys),
+            key_max_active_jobs: a.key_max_active_jobs,
+            cors_origins: list(a.cors_origins.as_deref()),
+            blob_url,
+            s3_endpoint: a.s3_endpoint.as_ref().map(|u| u.trim().to_string()).filter(|u| !u.is_empty()),
         })
     }
 
@@ -134,4 +192,9 @@ impl Config {
     pub fn heartbeat(&self) -> Duration {
         (self.lease / 3).clamp(Duration::from_millis(100), Duration::from_secs(5))
     }
+}
+
+/// A comma-separated list, trimmed, without empty items.
+fn list(s: Option<&str>) -> Vec<String> {
+    s.unwrap_or("").split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
 }

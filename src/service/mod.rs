@@ -15,6 +15,7 @@
 #![allow(clippy::result_large_err)]
 
 pub mod api;
+pub mod auth;
 pub mod blobs;
 pub mod config;
 pub mod meshes;
@@ -116,10 +117,25 @@ fn init_logging(format: &str) {
 /// server runs until [`Server::shutdown`] or the trigger is cancelled; it does not listen
 /// for signals itself ([`serve`] does).
 pub async fn start(cfg: Config) -> Result<Server, String> {
+    if cfg.keys.is_empty() && !cfg.bind.ip().is_loopback() {
+        let msg = format!(
+            "refusing to listen on {} with no API keys configured: anyone who can reach it could read every \
+             scan. Set MESHMEND_API_KEYS or MESHMEND_API_KEYS_FILE, or listen on loopback (127.0.0.1)",
+            cfg.bind
+        );
+        tracing::error!("{msg}");
+        return Err(msg);
+    }
     std::fs::create_dir_all(&cfg.data_dir).map_err(|e| format!("cannot create data folder {}: {e}", cfg.data_dir.display()))?;
-    let store = store::open(&cfg.database_url).await.map_err(|e| format!("job store `{}`: {e}", cfg.database_url))?;
-    let blobs = blobs::LocalBlobs::open(&cfg.data_dir)
-        .map_err(|e| format!("blob folder in {}: {e}", cfg.data_dir.display()))?;
+    let db = store::redact_url(&cfg.database_url);
+    let store = store::open(&cfg.database_url).await.map_err(|e| format!("job store `{db}`: {e}"))?;
+    let blobs: Arc<dyn blobs::BlobStore> = match &cfg.blob_url {
+        None => Arc::new(
+            blobs::LocalBlobs::open(&cfg.data_dir)
+                .map_err(|e| format!("blob folder in {}: {e}", cfg.data_dir.display()))?,
+        ),
+        Some(url) => Arc::new(blobs::ObjectBlobs::open(url, cfg.s3_endpoint.as_deref(), &cfg.data_dir)?),
+    };
     let listener =
         tokio::net::TcpListener::bind(cfg.bind).await.map_err(|e| format!("cannot listen on {}: {e}", cfg.bind))?;
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
@@ -127,7 +143,7 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
     let st = AppState {
         cfg: cfg.clone(),
         store,
-        blobs: Arc::new(blobs),
+        blobs,
         metrics: Arc::new(metrics::Metrics::default()),
         wake: Arc::new(Notify::new()),
         busy: Arc::new(AtomicUsize::new(0)),
@@ -136,12 +152,21 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
     info!(
         listen = %format!("http://{addr}"),
         data_dir = %cfg.data_dir.display(),
-        database = %cfg.database_url,
+        database = %db,
         store = st.store.kind(),
+        blobs = %cfg.blob_url.as_deref().unwrap_or("local"),
         workers = cfg.workers,
         lease_seconds = cfg.lease.as_secs(),
         "meshmend service started"
     );
+    if cfg.keys.is_empty() {
+        warn!("no API keys configured: authentication is off and every caller sees every job; listening on loopback only");
+    } else {
+        info!(keys = ?cfg.keys.names(), "API keys required (Authorization: Bearer)");
+    }
+    if !cfg.cors_origins.is_empty() {
+        info!(origins = ?cfg.cors_origins, "CORS enabled");
+    }
     // A stable line for scripts and tests that start the server on port 0.
     println!("meshmend: listening on http://{addr}");
     let _ = std::io::stdout().flush();

@@ -31,8 +31,14 @@ pub enum Kind {
     ShuttingDown,
     /// 503: a dependency (job store, blob storage) does not answer.
     NotReady,
-    /// 404: no such job (or no such route).
+    /// 404: no such job (or no such route), or a job of another API key.
     NotFound,
+    /// 401: no API key, or not a configured one (`WWW-Authenticate: Bearer`).
+    Unauthorized,
+    /// 429: the API key already has its limit of queued or running jobs (`Retry-After`).
+    TooManyJobs,
+    /// 422: an `Idempotency-Key` reused with a different request (params or mesh).
+    IdempotencyKeyReused,
     /// 405: the route exists but not with this method.
     MethodNotAllowed,
     /// 409: the job has no result (yet): it is queued, running, failed or canceled.
@@ -60,6 +66,9 @@ impl Kind {
             Kind::ShuttingDown => "shutting-down",
             Kind::NotReady => "not-ready",
             Kind::NotFound => "not-found",
+            Kind::Unauthorized => "unauthorized",
+            Kind::TooManyJobs => "too-many-jobs",
+            Kind::IdempotencyKeyReused => "idempotency-key-reused",
             Kind::MethodNotAllowed => "method-not-allowed",
             Kind::NoResult => "no-result",
             Kind::ResultGone => "result-gone",
@@ -72,7 +81,13 @@ impl Kind {
     pub fn status(self) -> StatusCode {
         match self {
             Kind::BadRequest => StatusCode::BAD_REQUEST,
-            Kind::InvalidParams | Kind::InvalidMesh | Kind::MeshTooLarge | Kind::FillFailed => {
+            Kind::Unauthorized => StatusCode::UNAUTHORIZED,
+            Kind::TooManyJobs => StatusCode::TOO_MANY_REQUESTS,
+            Kind::InvalidParams
+            | Kind::InvalidMesh
+            | Kind::MeshTooLarge
+            | Kind::FillFailed
+            | Kind::IdempotencyKeyReused => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             Kind::UnsupportedFormat => StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -98,6 +113,9 @@ impl Kind {
             Kind::ShuttingDown => "Shutting down",
             Kind::NotReady => "Not ready",
             Kind::NotFound => "Not found",
+            Kind::Unauthorized => "Unauthorized",
+            Kind::TooManyJobs => "Too many jobs",
+            Kind::IdempotencyKeyReused => "Idempotency key reused",
             Kind::MethodNotAllowed => "Method not allowed",
             Kind::NoResult => "No result available",
             Kind::ResultGone => "Result gone",
@@ -176,8 +194,12 @@ impl IntoResponse for Problem {
             tracing::error!(detail = %self.detail, code = %self.code, "request failed");
         }
         let retry = self.retry_after;
+        let unauthorized = self.code == Kind::Unauthorized.code();
         let mut resp = (status, self.to_json()).into_response();
         let h = resp.headers_mut();
+        if unauthorized {
+            h.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer realm=\"meshmend\""));
+        }
         h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
         if let Some(v) = retry.and_then(|s| HeaderValue::from_str(&s.to_string()).ok()) {
             h.insert(header::RETRY_AFTER, v);

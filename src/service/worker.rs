@@ -225,7 +225,8 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
         let out = out.clone();
         let max_vertices = st.cfg.max_vertices;
         let need_summary = !job.has_summary;
-        tokio::task::spawn_blocking(move || process(&ctl, &input, format, &params, need_summary, max_vertices, &out))
+        // `input` (a temporary download with an object store) lives until the pipeline ends.
+        tokio::task::spawn_blocking(move || process(&ctl, input.path(), format, &params, need_summary, max_vertices, &out))
     };
     tokio::pin!(handle);
 

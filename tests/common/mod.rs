@@ -90,7 +90,106 @@ pub fn args(dir: &Path) -> ServeArgs {
         log_format: "text".into(),
         healthcheck: false,
         debug_stage_delay_ms: 0,
+        api_keys: None,
+        api_keys_file: None,
+        admin_keys: None,
+        key_max_active_jobs: 0,
+        cors_origins: None,
+        blob_url: None,
+        s3_endpoint: None,
     }
+}
+
+// ---- databases -------------------------------------------------------------------------------
+
+/// The job store a test runs against: SQLite in the data folder (the default), or a fresh
+/// schema of the test PostgreSQL (`MESHMEND_TEST_POSTGRES_URL`).
+#[derive(Clone, Debug)]
+pub enum Db {
+    Sqlite,
+    Postgres(String),
+}
+
+pub const PG_ENV: &str = "MESHMEND_TEST_POSTGRES_URL";
+
+impl Db {
+    /// The database URL to give the server (`None`: the SQLite default in the data folder).
+    pub fn url(&self) -> Option<String> {
+        match self {
+            Db::Sqlite => None,
+            Db::Postgres(u) => Some(u.clone()),
+        }
+    }
+
+    /// A fresh schema on the test PostgreSQL, or `None` after saying the test is skipped.
+    /// Schemas of earlier runs (over an hour old) are dropped on the way.
+    pub async fn postgres(test: &str) -> Option<Db> {
+        let Some(base) = std::env::var(PG_ENV).ok().filter(|u| !u.trim().is_empty()) else {
+            eprintln!("{test}: skipped: {PG_ENV} is unset");
+            return None;
+        };
+        use sqlx::Connection;
+        let mut conn = sqlx::PgConnection::connect(&base)
+            .await
+            .unwrap_or_else(|e| panic!("{PG_ENV}={base}: cannot connect: {e}"));
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_secs();
+        let old: Vec<(String,)> = sqlx::query_as("SELECT nspname::text FROM pg_namespace WHERE nspname LIKE 'mmt\\_%'")
+            .fetch_all(&mut conn)
+            .await
+            .unwrap_or_default();
+        for (name,) in old {
+            let secs = name.split('_').nth(1).and_then(|t| t.parse::<u64>().ok()).unwrap_or(now);
+            if secs + 3600 < now {
+                let _ = sqlx::query(sqlx::AssertSqlSafe(format!("DROP SCHEMA IF EXISTS \"{name}\" CASCADE"))).execute(&mut conn).await;
+            }
+        }
+        let schema = format!("mmt_{now}_{}", uuid::Uuid::new_v4().simple());
+        sqlx::query(sqlx::AssertSqlSafe(format!("CREATE SCHEMA \"{schema}\""))).execute(&mut conn).await.unwrap();
+        let _ = conn.close().await;
+        let sep = if base.contains('?') { '&' } else { '?' };
+        Some(Db::Postgres(format!("{base}{sep}options[search_path]={schema}")))
+    }
+
+    /// [`Db::postgres`] for tests without a runtime.
+    pub fn postgres_blocking(test: &str) -> Option<Db> {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+        rt.block_on(Db::postgres(test))
+    }
+}
+
+// ---- S3 (moto) ---------------------------------------------------------------------------------
+
+pub const S3_ENV: &str = "MESHMEND_TEST_S3_ENDPOINT";
+
+/// The S3-compatible server for the tests (started by scripts/ci-services.sh), or `None`
+/// after saying the test is skipped.
+pub fn s3_endpoint(test: &str) -> Option<String> {
+    let ep = std::env::var(S3_ENV).ok().filter(|u| !u.trim().is_empty());
+    if ep.is_none() {
+        eprintln!("{test}: skipped: {S3_ENV} is unset (scripts/ci-services.sh starts moto_server)");
+    }
+    ep
+}
+
+/// Dummy credentials for the loopback S3 server, for child servers' environment.
+pub fn s3_env(endpoint: &str, bucket_url: &str) -> Vec<(String, String)> {
+    vec![
+        ("MESHMEND_BLOB_URL".into(), bucket_url.into()),
+        ("MESHMEND_S3_ENDPOINT".into(), endpoint.into()),
+        ("AWS_ACCESS_KEY_ID".into(), "testing".into()),
+        ("AWS_SECRET_ACCESS_KEY".into(), "testing".into()),
+        ("AWS_REGION".into(), "us-east-1".into()),
+        ("AWS_EC2_METADATA_DISABLED".into(), "true".into()),
+    ]
+}
+
+/// Creates a fresh bucket on the loopback S3 server (moto accepts unsigned requests) and
+/// returns its name.
+pub async fn create_bucket(endpoint: &str) -> String {
+    let name = format!("mm-{}", uuid::Uuid::new_v4().simple());
+    let r = reqwest::Client::new().put(format!("{endpoint}/{name}")).send().await.expect("create bucket");
+    assert!(r.status().is_success(), "create bucket {name}: {}", r.status());
+    name
 }
 
 /// A server running inside the test process.
@@ -102,8 +201,14 @@ pub struct InProcess {
 
 impl InProcess {
     pub async fn start(tweak: impl FnOnce(&mut ServeArgs)) -> InProcess {
+        InProcess::start_db(&Db::Sqlite, tweak).await
+    }
+
+    /// A server on the job store `db`.
+    pub async fn start_db(db: &Db, tweak: impl FnOnce(&mut ServeArgs)) -> InProcess {
         let dir = tempfile::tempdir().unwrap();
         let mut a = args(dir.path());
+        a.database_url = db.url();
         tweak(&mut a);
         let cfg = Config::from_args(&a).unwrap();
         let server = meshmend::service::start(cfg).await.unwrap();
@@ -126,6 +231,12 @@ pub struct ChildServer {
 impl ChildServer {
     /// Starts the binary on a random port with `data_dir` and extra environment.
     pub fn start(data_dir: &Path, env: &[(&str, &str)]) -> ChildServer {
+        let owned: Vec<(String, String)> = env.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        ChildServer::start_env(data_dir, &owned)
+    }
+
+    /// [`ChildServer::start`] with owned variables.
+    pub fn start_env(data_dir: &Path, env: &[(String, String)]) -> ChildServer {
         let log = std::fs::OpenOptions::new().create(true).append(true).open(data_dir.join("server.log")).unwrap();
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_meshmend"));
         cmd.arg("serve")
@@ -133,6 +244,8 @@ impl ChildServer {
             .env("MESHMEND_DATA_DIR", data_dir)
             .env("MESHMEND_WORKERS", "1")
             .env_remove("MESHMEND_DATABASE_URL")
+            .env_remove("MESHMEND_API_KEYS")
+            .env_remove("MESHMEND_BLOB_URL")
             .stdout(Stdio::piped())
             .stderr(Stdio::from(log))
             .stdin(Stdio::null());
@@ -187,6 +300,8 @@ impl Drop for ChildServer {
 #[derive(Clone)]
 pub struct Api {
     pub base: String,
+    /// Sent as `Authorization: Bearer …` on every request, when set.
+    pub token: Option<String>,
     pub http: reqwest::Client,
     pub statuses: Arc<Mutex<Vec<(String, u16)>>>,
 }
@@ -225,12 +340,22 @@ impl Api {
     pub fn new(base: &str) -> Api {
         Api {
             base: base.to_string(),
+            token: None,
             http: reqwest::Client::builder().pool_max_idle_per_host(64).build().unwrap(),
             statuses: Arc::new(Mutex::new(Vec::new())),
         }
     }
 
+    /// The same client with an API key.
+    pub fn with_token(&self, token: &str) -> Api {
+        Api { token: Some(token.to_string()), ..self.clone() }
+    }
+
     pub async fn send(&self, what: &str, rb: reqwest::RequestBuilder) -> Resp {
+        let rb = match &self.token {
+            Some(t) => rb.bearer_auth(t),
+            None => rb,
+        };
         let r = rb.send().await.unwrap_or_else(|e| panic!("{what}: {e}"));
         let status = r.status().as_u16();
         let headers = r.headers().clone();
@@ -260,12 +385,21 @@ impl Api {
 
     /// `POST /v1/jobs` with a `params` part (when given) and a `mesh` part.
     pub async fn submit(&self, mesh: Vec<u8>, file_name: &str, params: Option<&str>) -> Resp {
+        self.submit_with(mesh, file_name, params, &[]).await
+    }
+
+    /// [`Api::submit`] with extra headers (e.g. `Idempotency-Key`).
+    pub async fn submit_with(&self, mesh: Vec<u8>, file_name: &str, params: Option<&str>, headers: &[(&str, &str)]) -> Resp {
         let mut form = reqwest::multipart::Form::new();
         if let Some(p) = params {
             form = form.text("params", p.to_string());
         }
         form = form.part("mesh", reqwest::multipart::Part::bytes(mesh).file_name(file_name.to_string()));
-        self.send("POST /v1/jobs", self.http.post(format!("{}/v1/jobs", self.base)).multipart(form)).await
+        let mut rb = self.http.post(format!("{}/v1/jobs", self.base)).multipart(form);
+        for (k, v) in headers {
+            rb = rb.header(*k, *v);
+        }
+        self.send("POST /v1/jobs", rb).await
     }
 
     /// Polls a job until `done(job)` holds (bounded: generous, for slow shared machines).

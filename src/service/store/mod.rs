@@ -10,6 +10,7 @@
 //! Times are Unix milliseconds (`i64`) passed in by the caller, ids are UUIDv7 text, JSON is
 //! text: the same SQL runs on SQLite and PostgreSQL.
 
+pub mod postgres;
 pub mod sqlite;
 
 use futures::future::BoxFuture;
@@ -42,6 +43,26 @@ pub struct NewJob {
     pub input_summary: Option<String>,
     pub max_attempts: i64,
     pub now: i64,
+    /// The API key (its name) that created the job; `anonymous` when no keys are configured.
+    pub owner: String,
+    /// The client's `Idempotency-Key`, unique per owner.
+    pub idempotency_key: Option<String>,
+    /// SHA-256 (hex) of the request's params and mesh bytes, compared on a retried key.
+    pub request_fingerprint: Option<String>,
+    /// Most jobs this owner may have queued or running at once (0: no limit).
+    pub max_active: i64,
+}
+
+/// What [`JobStore::insert`] did.
+#[derive(Clone, Debug)]
+pub enum Insert {
+    Inserted,
+    /// `max_queued` jobs are already waiting.
+    QueueFull,
+    /// The owner already has `max_active` jobs queued or running.
+    TooManyActive,
+    /// The owner already has a job with this idempotency key: that job, not inserted again.
+    Existing(Box<JobRow>),
 }
 
 /// One job row, as stored.
@@ -75,6 +96,9 @@ pub struct JobRow {
     pub finished_at: Option<i64>,
     pub expires_at: Option<i64>,
     pub purged_at: Option<i64>,
+    pub owner: String,
+    pub idempotency_key: Option<String>,
+    pub request_fingerprint: Option<String>,
 }
 
 /// A job a worker has just claimed.
@@ -140,15 +164,18 @@ pub trait JobStore: Send + Sync + 'static {
     /// Checks the database answers.
     fn ping(&self) -> BoxFuture<'_, StoreResult<()>>;
 
-    /// Inserts a queued job if fewer than `max_queued` jobs are queued; `false` if the queue
-    /// is full.
-    fn insert(&self, job: NewJob, max_queued: i64) -> BoxFuture<'_, StoreResult<bool>>;
+    /// Inserts a queued job unless the owner already has a job with the same idempotency key
+    /// (returned instead), `max_queued` jobs are queued, or the owner has `job.max_active`
+    /// jobs queued or running. The checks and the insert are one serialized step per owner.
+    fn insert(&self, job: NewJob, max_queued: i64) -> BoxFuture<'_, StoreResult<Insert>>;
 
     fn get<'a>(&'a self, id: &'a str) -> BoxFuture<'a, StoreResult<Option<JobRow>>>;
 
-    /// Jobs newest first, optionally in one state, strictly older than the job `before`.
+    /// Jobs newest first, of one owner (all with `None`), optionally in one state, strictly
+    /// older than the job `before`.
     fn list<'a>(
         &'a self,
+        owner: Option<&'a str>,
         state: Option<&'a str>,
         before: Option<&'a str>,
         limit: i64,
@@ -203,14 +230,28 @@ pub trait JobStore: Send + Sync + 'static {
     fn mark_purged<'a>(&'a self, id: &'a str, now: i64) -> BoxFuture<'a, StoreResult<()>>;
 }
 
-/// Opens the store named by `url` (`sqlite:` today; `postgres:` follows) and applies its
-/// migrations.
+/// Opens the store named by `url`'s scheme (`sqlite:` or `postgres:`/`postgresql:`) and
+/// applies its migrations.
 pub async fn open(url: &str) -> StoreResult<std::sync::Arc<dyn JobStore>> {
     if url.starts_with("sqlite:") {
         Ok(std::sync::Arc::new(sqlite::SqliteStore::open(url).await?))
     } else if url.starts_with("postgres:") || url.starts_with("postgresql:") {
-        Err(StoreError::Config("the PostgreSQL job store is not available in this version; use sqlite://".into()))
+        Ok(std::sync::Arc::new(postgres::PgStore::open(url).await?))
     } else {
-        Err(StoreError::Config(format!("unsupported database URL scheme in `{url}` (use sqlite://PATH)")))
+        Err(StoreError::Config(format!(
+            "unsupported database URL scheme in `{}` (use sqlite://PATH or postgres://USER@HOST/DB)",
+            redact_url(url)
+        )))
     }
+}
+
+/// `url` with any password replaced by `***` (for logs and error messages).
+pub fn redact_url(url: &str) -> String {
+    if let Some((scheme, rest)) = url.split_once("://")
+        && let Some((userinfo, host)) = rest.split_once('@')
+        && let Some((user, _)) = userinfo.split_once(':')
+    {
+        return format!("{scheme}://{user}:***@{host}");
+    }
+    url.to_string()
 }

@@ -19,10 +19,10 @@ use super::*;
 /// Migrations for SQLite, embedded at compile time and applied at start.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/sqlite");
 
-const COLUMNS: &str = "id, state, stage, progress, attempt, max_attempts, run_at, lease_owner, lease_expires_at, \
+pub(crate) const COLUMNS: &str = "id, state, stage, progress, attempt, max_attempts, run_at, lease_owner, lease_expires_at, \
     cancel_requested_at, params, input_key, input_name, input_format, input_bytes, input_summary, report, \
     stage_seconds, result_key, result_format, result_bytes, error, created_at, updated_at, started_at, \
-    finished_at, expires_at, purged_at";
+    finished_at, expires_at, purged_at, owner, idempotency_key, request_fingerprint";
 
 pub struct SqliteStore {
     writer: SqlitePool,
@@ -53,6 +53,11 @@ impl SqliteStore {
     }
 }
 
+/// The insert of a new queued job (shared with the PostgreSQL store).
+pub(crate) const INSERT_JOB: &str = "INSERT INTO jobs (id, state, progress, attempt, max_attempts, run_at, params, \
+    input_key, input_name, input_format, input_bytes, input_summary, created_at, updated_at, owner, idempotency_key, \
+    request_fingerprint) VALUES ($1, 'queued', 0, 0, $2, $3, $4, $5, $6, $7, $8, $9, $3, $3, $10, $11, $12)";
+
 fn sql(s: String) -> sqlx::AssertSqlSafe<String> {
     sqlx::AssertSqlSafe(s)
 }
@@ -69,27 +74,52 @@ impl JobStore for SqliteStore {
         })
     }
 
-    fn insert(&self, j: NewJob, max_queued: i64) -> BoxFuture<'_, StoreResult<bool>> {
+    fn insert(&self, j: NewJob, max_queued: i64) -> BoxFuture<'_, StoreResult<Insert>> {
         Box::pin(async move {
-            let r = sqlx::query(
-                "INSERT INTO jobs (id, state, progress, attempt, max_attempts, run_at, params, input_key, \
-                 input_name, input_format, input_bytes, input_summary, created_at, updated_at) \
-                 SELECT $1, 'queued', 0, 0, $2, $3, $4, $5, $6, $7, $8, $9, $3, $3 \
-                 WHERE (SELECT COUNT(*) FROM jobs WHERE state = 'queued') < $10",
-            )
-            .bind(&j.id)
-            .bind(j.max_attempts)
-            .bind(j.now)
-            .bind(&j.params)
-            .bind(&j.input_key)
-            .bind(&j.input_name)
-            .bind(&j.input_format)
-            .bind(j.input_bytes)
-            .bind(&j.input_summary)
-            .bind(max_queued)
-            .execute(&self.writer)
-            .await?;
-            Ok(r.rows_affected() == 1)
+            // One writer connection: this transaction is serialized with every other write.
+            let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+            if let Some(key) = &j.idempotency_key {
+                let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE owner = $1 AND idempotency_key = $2"));
+                if let Some(row) = sqlx::query_as::<_, JobRow>(q).bind(&j.owner).bind(key).fetch_optional(&mut *tx).await? {
+                    tx.commit().await?;
+                    return Ok(Insert::Existing(Box::new(row)));
+                }
+            }
+            let queued: i64 = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'")
+                .fetch_one(&mut *tx)
+                .await?
+                .try_get("n")?;
+            if queued >= max_queued {
+                return Ok(Insert::QueueFull);
+            }
+            if j.max_active > 0 {
+                let active: i64 =
+                    sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE owner = $1 AND state IN ('queued', 'running')")
+                        .bind(&j.owner)
+                        .fetch_one(&mut *tx)
+                        .await?
+                        .try_get("n")?;
+                if active >= j.max_active {
+                    return Ok(Insert::TooManyActive);
+                }
+            }
+            sqlx::query(INSERT_JOB)
+                .bind(&j.id)
+                .bind(j.max_attempts)
+                .bind(j.now)
+                .bind(&j.params)
+                .bind(&j.input_key)
+                .bind(&j.input_name)
+                .bind(&j.input_format)
+                .bind(j.input_bytes)
+                .bind(&j.input_summary)
+                .bind(&j.owner)
+                .bind(&j.idempotency_key)
+                .bind(&j.request_fingerprint)
+                .execute(&mut *tx)
+                .await?;
+            tx.commit().await?;
+            Ok(Insert::Inserted)
         })
     }
 
@@ -102,6 +132,7 @@ impl JobStore for SqliteStore {
 
     fn list<'a>(
         &'a self,
+        owner: Option<&'a str>,
         state: Option<&'a str>,
         before: Option<&'a str>,
         limit: i64,
@@ -109,9 +140,15 @@ impl JobStore for SqliteStore {
         Box::pin(async move {
             let q = sql(format!(
                 "SELECT {COLUMNS} FROM jobs WHERE ($1 IS NULL OR state = $1) AND ($2 IS NULL OR id < $2) \
-                 ORDER BY id DESC LIMIT $3"
+                 AND ($4 IS NULL OR owner = $4) ORDER BY id DESC LIMIT $3"
             ));
-            Ok(sqlx::query_as::<_, JobRow>(q).bind(state).bind(before).bind(limit).fetch_all(&self.reader).await?)
+            Ok(sqlx::query_as::<_, JobRow>(q)
+                .bind(state)
+                .bind(before)
+                .bind(limit)
+                .bind(owner)
+                .fetch_all(&self.reader)
+                .await?)
         })
     }
 
