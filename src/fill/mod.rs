@@ -105,6 +105,9 @@ pub struct HoleReport {
     pub exemplar_area_ratio: Option<f64>,
     /// Exemplar vertices with a complete signature window (relief mode).
     pub exemplars: Option<usize>,
+    /// Whether the hole received synthesized relief (false in smooth mode, or when relief
+    /// synthesis was impossible for this hole: see its warnings).
+    pub relief: bool,
     pub vertices_added: usize,
     pub faces_added: usize,
     pub stage_times: Vec<StageTime>,
@@ -167,9 +170,19 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             let mut info = None;
             if params.mode == params::Mode::Relief && !patch.new_positions.is_empty() {
                 let canceled = || ctl.is_canceled();
-                let (ri, _debug) = relief_fill::relief_fill(mesh, topo, &l.vertices, &mut patch, params, &canceled)
-                    .map_err(|reason| if ctl.is_canceled() { FillError::Canceled } else { FillError::Hole { hole: li, reason } })?;
-                info = Some(ri);
+                // relief_fill leaves the smooth patch intact when it fails
+                let mut attempt = patch.clone();
+                match relief_fill::relief_fill(mesh, topo, &l.vertices, &mut attempt, params, &canceled) {
+                    Ok((ri, _debug)) => {
+                        patch = attempt;
+                        info = Some(ri);
+                    }
+                    Err(_) if ctl.is_canceled() => return Err(FillError::Canceled),
+                    Err(reason) => {
+                        // Reported, not hidden: the hole is closed, without relief, and says why.
+                        patch.warnings.push(format!("relief not synthesized ({reason}); this hole has the smooth fill"));
+                    }
+                }
             }
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             ctl.progress(Stage::CoarseFill, k as f64 / total as f64);
@@ -199,6 +212,7 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             offset_radius: info.as_ref().map(|i| i.offset_radius),
             exemplar_area_ratio: info.as_ref().map(|i| i.area_ratio),
             exemplars: info.as_ref().map(|i| i.exemplars),
+            relief: info.is_some(),
             vertices_added: patch.new_positions.len(),
             faces_added: patch.faces.len(),
             stage_times: patch.stage_times,

@@ -106,9 +106,14 @@ impl Default for Smoothing {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Metric {
-    #[default]
+    /// Relief direction only (the thesis' default).
     Normal,
+    /// Signed relief magnitude only.
     Curvature,
+    /// `weight`·direction + (1 − weight)·magnitude (magnitude scaled by the exemplars' RMS).
+    /// Default: on the public cases it continues patterns better than `normal` on 4 of 5
+    /// (bench/cases.py, closing note of the relief issue).
+    #[default]
     Mixed,
 }
 
@@ -127,7 +132,7 @@ pub struct Signature {
 
 impl Default for Signature {
     fn default() -> Self {
-        Signature { size: 11, k: 3, metric: Metric::Normal, weight: 0.5 }
+        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5 }
     }
 }
 

@@ -12,7 +12,7 @@ use super::reconstruct::{drift_weight, reconstruct};
 use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
 use super::smooth_fill::HolePatch;
-use super::synthesize::{ReliefState, SynthesisInput, synthesize};
+use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
 use super::StageTime;
 use crate::geometry::laplacian::{cotan_dirichlet_system, laplacian_coordinates_guarded};
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
@@ -108,14 +108,22 @@ pub fn relief_fill(
         .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
         .collect();
     let order = hole_order(&dom);
-    let synth = synthesize(
-        SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief, state, unit },
-        &params.signature,
-        params.search,
-        &order,
-        canceled,
-    )
-    .map_err(|e| e.to_string())?;
+    // A narrow region (a small hole, a surface that runs out) may hold no complete window of
+    // the requested size: shrink the window, and say so.
+    let mut signature = params.signature.clone();
+    let synth = loop {
+        let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), unit };
+        match synthesize(input, &signature, params.search, &order, canceled) {
+            Err(SynthesisError::NoExemplar(n)) if n > 3 => {
+                signature.size = n - 2;
+                patch.warnings.push(format!(
+                    "no complete {n}×{n} signature window around the hole; using {0}×{0}",
+                    signature.size
+                ));
+            }
+            other => break other.map_err(|e| e.to_string())?,
+        }
+    };
     times.push(StageTime { stage: "synthesize", seconds: t.elapsed().as_secs_f64() });
 
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
