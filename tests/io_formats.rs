@@ -291,6 +291,10 @@ fn off_files_and_round_trip() {
     let m = read_path(&data("tetra.off"), &limits()).unwrap();
     assert_eq!(m.positions.len(), 4);
     assert_eq!(m.faces, vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]);
+    let bom = read_bytes(b"\xef\xbb\xbfOFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", None, &limits()).unwrap();
+    assert_eq!(bom.faces.len(), 1);
+    let bom = read_bytes(b"\xef\xbb\xbfv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", None, &limits()).unwrap();
+    assert_eq!(bom.faces.len(), 1);
     let counts_on_magic_line = read_bytes(b"OFF 4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n3 0 2 3\n", None, &limits()).unwrap();
     assert_eq!(counts_on_magic_line.faces, vec![[0, 1, 2], [0, 2, 3], [0, 2, 3]]);
     let mesh = grid(5, 8);

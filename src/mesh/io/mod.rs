@@ -141,6 +141,8 @@ impl Default for WriteOptions {
     }
 }
 
+const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+
 /// How many bytes [`detect_format`] looks at.
 pub const DETECT_BYTES: usize = 512;
 
@@ -157,6 +159,7 @@ pub fn detect_format(first: &[u8], total_len: Option<u64>) -> Option<Format> {
     // the first keyword.
     let text_end = first.iter().position(|&b| b == 0).unwrap_or(first.len());
     let text = &first[..text_end];
+    let text = text.strip_prefix(UTF8_BOM).unwrap_or(text);
     let mut keyword: Option<&[u8]> = None;
     for line in text.split(|&b| b == b'\n') {
         let line = line.trim_ascii();
@@ -205,6 +208,10 @@ pub fn read_with_size<R: Read>(reader: R, format: Option<Format>, limits: &ReadL
         Some(f) => f,
         None => detect_format(first, total_len).ok_or(MeshIoError::UnknownFormat)?,
     };
+    // Editors on Windows prefix text files with a byte-order mark; it is not a statement.
+    if matches!(format, Format::Obj | Format::Off) && first.starts_with(UTF8_BOM) {
+        input.skip(UTF8_BOM.len() as u64)?;
+    }
     match format {
         Format::Ply => ply::read(&mut input, limits),
         Format::Obj => obj::read(&mut input, limits),
