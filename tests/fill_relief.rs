@@ -1,0 +1,123 @@
+//! Relief completion (DESIGN §2.2–2.8) on analytic surfaces built here: the fill must carry
+//! relief of the right amplitude that lines up with the truth, and add none where there is none.
+
+use meshmend::fill::params::{Mode, Search};
+use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
+use meshmend::mesh::generate::{cut_hole, triangular_lattice};
+use meshmend::mesh::topology::Topology;
+use meshmend::mesh::holes::boundary_loops;
+use meshmend::mesh::validate::prepare;
+use meshmend::mesh::{Mesh, Vec3};
+
+const CENTER: (f64, f64) = (40.3, 39.6);
+const HOLE_RADIUS: f64 = 11.0;
+
+/// Square lattice of domes, period 10, height 1.
+fn domes(x: f64, y: f64) -> f64 {
+    let (px, py) = ((x / 10.0).fract() - 0.5, (y / 10.0).fract() - 0.5);
+    let d = (px * px + py * py).sqrt() * 10.0;
+    if d < 4.0 { 0.5 * (1.0 + (std::f64::consts::PI * d / 4.0).cos()) } else { 0.0 }
+}
+
+/// Parallel ridges along y, period 9, height 1.
+fn ridges(x: f64, _y: f64) -> f64 {
+    0.5 * (1.0 + (2.0 * std::f64::consts::PI * x / 9.0).cos())
+}
+
+fn surface(h: fn(f64, f64) -> f64) -> (Mesh, Mesh) {
+    let mut truth = triangular_lattice(80.0, 80.0, 1.0);
+    for p in &mut truth.positions {
+        p.z = h(p.x, p.y);
+    }
+    let input = cut_hole(&truth, Vec3::new(CENTER.0, CENTER.1, 0.0), HOLE_RADIUS);
+    (truth, input)
+}
+
+fn fill(input: &Mesh, mode: Mode, search: Search) -> FillOutcome {
+    let prepared = prepare(input.clone()).expect("valid mesh");
+    let params = FillParams { mode, search, ..FillParams::default() };
+    fill_holes(&prepared, &params, &NoControl).expect("fill succeeds")
+}
+
+/// (RMS of the fill's centred relief, RMS of the truth's at the same points, correlation),
+/// over the new vertices in the hole's core (away from the anchored boundary).
+fn relief_stats(input: &Mesh, out: &Mesh, h: fn(f64, f64) -> f64) -> (f64, f64, f64) {
+    let new = &out.positions[input.positions.len()..];
+    let core: Vec<&Vec3> = new
+        .iter()
+        .filter(|p| ((p.x - CENTER.0).powi(2) + (p.y - CENTER.1).powi(2)).sqrt() < HOLE_RADIUS - 2.0)
+        .collect();
+    assert!(core.len() > 100, "core has {} vertices", core.len());
+    let f: Vec<f64> = core.iter().map(|p| p.z).collect();
+    let t: Vec<f64> = core.iter().map(|p| h(p.x, p.y)).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mf, mt) = (mean(&f), mean(&t));
+    let (mut sff, mut stt, mut sft) = (0.0, 0.0, 0.0);
+    for (a, b) in f.iter().zip(&t) {
+        sff += (a - mf).powi(2);
+        stt += (b - mt).powi(2);
+        sft += (a - mf) * (b - mt);
+    }
+    let n = f.len() as f64;
+    ((sff / n).sqrt(), (stt / n).sqrt(), sft / (sff.sqrt() * stt.sqrt()).max(1e-300))
+}
+
+fn check_closed_and_untouched(input: &Mesh, out: &Mesh) {
+    for (a, b) in input.positions.iter().zip(&out.positions) {
+        assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "original vertex moved");
+    }
+    assert_eq!(&out.faces[..input.faces.len()], &input.faces[..]);
+    let topo = Topology::build(out.positions.len(), &out.faces).expect("oriented manifold");
+    assert_eq!(boundary_loops(out, &topo).len(), 1, "only the outer rim stays open");
+}
+
+fn check_pattern(h: fn(f64, f64) -> f64, name: &str) {
+    let (_truth, input) = surface(h);
+    let smooth = fill(&input, Mode::Smooth, Search::Fast);
+    let (s_rms, _, s_corr) = relief_stats(&input, &smooth.mesh, h);
+    for search in [Search::Fast, Search::Exact] {
+        let relief = fill(&input, Mode::Relief, search);
+        check_closed_and_untouched(&input, &relief.mesh);
+        assert!(relief.report.holes[0].relief, "{name}: relief was synthesized");
+        let (rms, truth_rms, corr) = relief_stats(&input, &relief.mesh, h);
+        eprintln!("{name} {search:?}: rms {rms:.3} (truth {truth_rms:.3}, smooth {s_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})");
+        assert!(
+            (rms - truth_rms).abs() <= 0.25 * truth_rms,
+            "{name} {search:?}: relief RMS {rms:.3} vs truth {truth_rms:.3}"
+        );
+        assert!(corr > s_corr, "{name} {search:?}: correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
+    }
+}
+
+#[test]
+fn dome_grid_fill_continues_the_domes() {
+    check_pattern(domes, "domes");
+}
+
+#[test]
+fn ridge_fill_continues_the_ridges() {
+    check_pattern(ridges, "ridges");
+}
+
+#[test]
+fn smooth_control_surface_gains_no_relief() {
+    let (_t, input) = surface(|_, _| 0.0);
+    let out = fill(&input, Mode::Relief, Search::Fast);
+    check_closed_and_untouched(&input, &out.mesh);
+    for p in &out.mesh.positions[input.positions.len()..] {
+        assert!(p.z.abs() < 1e-6, "flat surface got relief: z = {}", p.z);
+    }
+}
+
+#[test]
+fn relief_output_is_identical_with_1_and_4_threads() {
+    let (_t, input) = surface(domes);
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| fill(&input, Mode::Relief, Search::Fast))
+    };
+    let (a, b) = (run(1), run(4));
+    assert_eq!(a.mesh.faces, b.mesh.faces);
+    let bits = |m: &Mesh| m.positions.iter().map(|p| p.map(f64::to_bits)).collect::<Vec<_>>();
+    assert_eq!(bits(&a.mesh), bits(&b.mesh));
+}
