@@ -5,7 +5,10 @@
 #   docker run -p 8080:8080 -v meshmend-data:/data meshmend
 #
 # Configuration is by environment (docs/service.md); the defaults below listen on all
-# interfaces and keep the SQLite database, uploads and results in the /data volume.
+# interfaces and keep the SQLite database, uploads and results in the /data volume. Listening
+# on all interfaces needs API keys: pass MESHMEND_API_KEYS (name:TOKEN,...) or mount a file
+# and set MESHMEND_API_KEYS_FILE; with none the server refuses to start and says why.
+# Replicas: MESHMEND_DATABASE_URL=postgres://... and MESHMEND_BLOB_URL=s3://bucket/prefix.
 
 ARG RUST_VERSION=1.95
 # Build on Debian 12 (bookworm) because the runtime is distroless cc-debian12: the glibc the

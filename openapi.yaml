@@ -22,6 +22,17 @@ info:
     process dies is queued again once its lease expires and counts an attempt; after
     `max_attempts` it fails with `attempts-exhausted`. Execution is at least once; the result
     of the attempt that finishes is the one kept.
+
+    **API keys.** When the server has keys configured (`MESHMEND_API_KEYS`), every `/v1`
+    request needs `Authorization: Bearer TOKEN`; a missing or unknown key is `401`
+    (`unauthorized`). A job belongs to the key that created it: another key gets `404` for
+    it, exactly as for a job that does not exist, and does not see it in the list; an admin
+    key sees every job. With no keys configured (the default, loopback only) no header is
+    needed and every caller sees every job. `/healthz`, `/readyz`, `/metrics` and this
+    document never need a key.
+
+    **Replicas.** With PostgreSQL and an S3-compatible store, any replica answers any
+    request; a job is claimed by one worker at a time and its result is readable from all.
   license:
     name: MIT OR Apache-2.0
 servers:
@@ -30,6 +41,9 @@ servers:
 tags:
   - name: jobs
   - name: operations
+security:
+  - apiKey: []
+  - {}
 paths:
   /v1/jobs:
     post:
@@ -40,6 +54,22 @@ paths:
         `multipart/form-data` with a `mesh` file part and an optional `params` part (JSON,
         see `FillParams`). Send `params` first: it is validated before the mesh is stored. The
         mesh is streamed to disk, never held in memory whole.
+
+        With an `Idempotency-Key`, a retry of the same request (same key, same params, same
+        mesh bytes, same API key) does not create a second job: it answers `202` with the
+        first job and `Idempotent-Replayed: true`, whichever replica it reaches and whatever
+        state the job is in. The same key with other params or another mesh is `422`
+        (`idempotency-key-reused`). Keys are kept with the job (per API key).
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: 'A client-chosen unique key for this upload (draft-ietf-httpapi-idempotency-key-header), e.g. `"8e03978e-40d5-43e8-bc93-6894a57f9324"`; 1 to 255 visible ASCII characters.'
+          schema:
+            type: string
+            minLength: 1
+            maxLength: 255
+            pattern: '^[!-~]+$'
       requestBody:
         required: true
         content:
@@ -80,6 +110,11 @@ paths:
               description: Seconds before the first poll is worth it.
               schema:
                 type: integer
+            Idempotent-Replayed:
+              description: '`true` when this answers a retried `Idempotency-Key`: the job is the first request''s.'
+              schema:
+                type: string
+                enum: ['true']
           content:
             application/json:
               schema:
@@ -102,8 +137,10 @@ paths:
                 id: $response.body#/id
         '400':
           $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '413':
-          description: The upload is larger than `MESHMEND_MAX_UPLOAD_BYTES` (`upload-too-large`).
+          description: The upload is larger than `MESHMEND_MAX_UPLOAD_BYTES` or the API key's `upload=` limit (`upload-too-large`).
           content:
             application/problem+json:
               schema:
@@ -126,7 +163,8 @@ paths:
           description: |
             Invalid parameters (`invalid-params`, with `field`), an unreadable or invalid mesh
             (`invalid-mesh`: truncated, lying header counts, non-manifold, non-finite
-            coordinates, ...) or a mesh over `MESHMEND_MAX_VERTICES` (`mesh-too-large`).
+            coordinates, ...), a mesh over `MESHMEND_MAX_VERTICES` (`mesh-too-large`), or an
+            `Idempotency-Key` already used for a different request (`idempotency-key-reused`).
           content:
             application/problem+json:
               schema:
@@ -147,12 +185,31 @@ paths:
                     status: 422
                     code: invalid-mesh
                     detail: 'PLY: the input ends at line 40 while reading vertex 31 of 81 declared'
+                keyReused:
+                  value:
+                    type: https://meshmend.dev/problems/idempotency-key-reused
+                    title: Idempotency key reused
+                    status: 422
+                    code: idempotency-key-reused
+                    detail: the Idempotency-Key was already used for job 0193c1a2-7b1e-7c3a-9d2f-4e5a6b7c8d9e with different params or a different mesh
+        '429':
+          description: The API key already has its limit of jobs queued or running (`too-many-jobs`, its `active=` limit). Retry after `Retry-After` seconds.
+          headers:
+            Retry-After:
+              required: true
+              schema:
+                type: integer
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '503':
           $ref: '#/components/responses/Unavailable'
     get:
       tags: [jobs]
       operationId: listJobs
       summary: List jobs, newest first
+      description: The jobs of the calling API key (all jobs for an admin key, or when no keys are configured).
       parameters:
         - name: state
           in: query
@@ -183,6 +240,8 @@ paths:
                 $ref: '#/components/schemas/JobList'
         '400':
           $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
   /v1/jobs/{id}:
     parameters:
       - $ref: '#/components/parameters/JobId'
@@ -204,6 +263,8 @@ paths:
               examples:
                 succeeded:
                   $ref: '#/components/examples/SucceededJob'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '404':
           $ref: '#/components/responses/NotFound'
     delete:
@@ -229,6 +290,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Job'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '404':
           $ref: '#/components/responses/NotFound'
   /v1/jobs/{id}/result:
@@ -284,6 +347,8 @@ paths:
           description: Not modified (`If-None-Match` matched).
         '400':
           $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '404':
           $ref: '#/components/responses/NotFound'
         '409':
@@ -302,6 +367,7 @@ paths:
     get:
       tags: [operations]
       operationId: healthz
+      security: []
       summary: Liveness (the process answers; no dependency is checked)
       responses:
         '200':
@@ -314,6 +380,7 @@ paths:
     get:
       tags: [operations]
       operationId: readyz
+      security: []
       summary: Readiness (job store answers, blob storage writable, not shutting down)
       responses:
         '200':
@@ -328,6 +395,7 @@ paths:
     get:
       tags: [operations]
       operationId: metrics
+      security: []
       summary: Prometheus metrics
       description: |
         `meshmend_jobs{state}`, `meshmend_queue_depth`, `meshmend_worker_busy`,
@@ -346,6 +414,7 @@ paths:
     get:
       tags: [operations]
       operationId: openapi
+      security: []
       summary: This document
       responses:
         '200':
@@ -362,7 +431,27 @@ components:
       schema:
         type: string
         format: uuid
+  securitySchemes:
+    apiKey:
+      type: http
+      scheme: bearer
+      description: |
+        An API key configured on the server (`MESHMEND_API_KEYS=name:TOKEN,…` or
+        `MESHMEND_API_KEYS_FILE`), sent as `Authorization: Bearer TOKEN`. Required on `/v1`
+        when the server has keys; not used when it has none.
   responses:
+    Unauthorized:
+      description: No API key, a malformed `Authorization` header, or an unknown key (`unauthorized`).
+      headers:
+        WWW-Authenticate:
+          required: true
+          schema:
+            type: string
+            example: Bearer realm="meshmend"
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
     BadRequest:
       description: 'A malformed request (`bad-request`): not multipart, missing `mesh` part, unknown part, bad query value.'
       content:
@@ -370,7 +459,7 @@ components:
           schema:
             $ref: '#/components/schemas/Problem'
     NotFound:
-      description: No such job (`not-found`).
+      description: No such job, or a job of another API key (`not-found`; the answer is the same, so a job's existence is not revealed).
       content:
         application/problem+json:
           schema:
@@ -429,6 +518,9 @@ components:
             - shutting-down
             - not-ready
             - not-found
+            - unauthorized
+            - too-many-jobs
+            - idempotency-key-reused
             - method-not-allowed
             - no-result
             - result-gone
@@ -499,6 +591,9 @@ components:
           minimum: 1
         cancel_requested:
           type: boolean
+        owner:
+          type: string
+          description: Name of the API key that created the job (`anonymous` when the server has no keys).
         created_at:
           type: string
           format: date-time
@@ -794,6 +889,7 @@ components:
         attempt: 0
         max_attempts: 3
         cancel_requested: false
+        owner: portal
         created_at: '2026-12-13T23:40:00.000Z'
         updated_at: '2026-12-13T23:40:00.000Z'
         started_at: null
@@ -836,6 +932,7 @@ components:
         attempt: 1
         max_attempts: 3
         cancel_requested: false
+        owner: portal
         created_at: '2026-12-13T23:40:00.000Z'
         updated_at: '2026-12-13T23:40:02.120Z'
         started_at: '2026-12-13T23:40:00.050Z'

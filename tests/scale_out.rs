@@ -261,27 +261,43 @@ fn throughput_two_replicas_vs_one() {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
     let jobs: usize = std::env::var("MM_BENCH_JOBS").ok().and_then(|v| v.parse().ok()).unwrap_or(24);
     let workers = std::env::var("MM_BENCH_WORKERS").unwrap_or_else(|_| "1".into());
-    let mesh = to_ply(&grid_with_holes(48, &[(5, 5, 4), (20, 30, 5), (35, 10, 3)]));
+    // A grid of n × n cells with three holes (n = 120 by default: ~29k faces, a second or so
+    // per job on this machine) so that the fill, not the HTTP round trips, dominates.
+    let n: usize = std::env::var("MM_BENCH_GRID").ok().and_then(|v| v.parse().ok()).unwrap_or(120);
+    let mesh = to_ply(&grid_with_holes(n, &[(n / 10, n / 10, n / 12), (n / 2, n / 2, n / 10), (3 * n / 4, n / 5, n / 15)]));
     let mut results = Vec::new();
     for replicas in [1usize, 2] {
         let Some((db, endpoint, bucket)) = rt.block_on(shared_services("throughput_two_replicas_vs_one")) else { return };
         let dirs: Vec<_> = (0..replicas).map(|_| tempfile::tempdir().unwrap()).collect();
-        let extra = [("MESHMEND_WORKERS", workers.as_str()), ("MESHMEND_LOG", "warn")];
+        // Uploads are only sniffed at submission (the worker validates), so that the measure
+        // is of the workers, not of the API's inline validation.
+        let extra =
+            [("MESHMEND_WORKERS", workers.as_str()), ("MESHMEND_LOG", "warn"), ("MESHMEND_INLINE_VALIDATION_BYTES", "0")];
         let servers: Vec<_> =
             dirs.iter().map(|d| ChildServer::start_env(d.path(), &replica_env(&db, &endpoint, &bucket, &extra))).collect();
         let apis: Vec<Api> = servers.iter().map(|s| Api::new(&s.base).with_token(PORTAL)).collect();
         let secs = rt.block_on(async {
             let t0 = Instant::now();
-            let mut ids = Vec::new();
+            let mut tasks = Vec::new();
             for i in 0..jobs {
-                let r = apis[i % replicas].submit(mesh.clone(), "b.ply", Some(SMOOTH)).await;
-                assert_eq!(r.status, 202);
-                ids.push(r.json()["id"].as_str().unwrap().to_string());
+                let (api, mesh) = (apis[i % replicas].clone(), mesh.clone());
+                tasks.push(tokio::spawn(async move {
+                    let r = api.submit(mesh, "b.ply", Some(SMOOTH)).await;
+                    assert_eq!(r.status, 202);
+                    r.json()["id"].as_str().unwrap().to_string()
+                }));
             }
+            let mut ids = Vec::new();
+            for t in tasks {
+                ids.push(t.await.unwrap());
+            }
+            let mut run = 0.0;
             for id in &ids {
                 let j = apis[0].wait_terminal(id).await;
                 assert_eq!(j["state"], "succeeded");
+                run += j["timings"]["run_seconds"].as_f64().unwrap_or(0.0);
             }
+            eprintln!("  mean run time per job {:.2} s", run / jobs as f64);
             t0.elapsed().as_secs_f64()
         });
         let per_min = jobs as f64 * 60.0 / secs;

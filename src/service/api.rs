@@ -202,6 +202,7 @@ pub fn job_json(j: &JobRow) -> Value {
         "attempt": j.attempt,
         "max_attempts": j.max_attempts,
         "cancel_requested": j.cancel_requested_at.is_some(),
+        "owner": j.owner,
         "created_at": rfc3339(j.created_at),
         "updated_at": rfc3339(j.updated_at),
         "started_at": j.started_at.map(rfc3339),
@@ -249,7 +250,10 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
     let Some(v) = headers.get("idempotency-key") else { return Ok(None) };
     let s = v.to_str().ok().map(|s| s.trim()).unwrap_or("");
     // The draft's value is a structured-field string ("…"); a bare token is accepted too.
-    let s = s.strip_prefix('"').and_then(|x| x.strip_suffix('"')).unwrap_or(s);
+    let s = match s.strip_prefix('"').and_then(|x| x.strip_suffix('"')) {
+        Some(inner) if !inner.is_empty() => inner,
+        _ => s,
+    };
     if s.is_empty() || s.len() > 255 || !s.bytes().all(|b| (0x21..=0x7e).contains(&b)) {
         return Err(Problem::new(Kind::BadRequest, "`Idempotency-Key` must be 1 to 255 visible ASCII characters"));
     }
