@@ -928,3 +928,29 @@ async fn no_keys_means_loopback_only_and_cors_follows_config() {
     assert!(r.headers().get("access-control-allow-origin").is_none());
     srv.stop().await;
 }
+
+/// Key parsing: names, tokens, limits, admins, and the mistakes that stop the server.
+#[test]
+fn api_keys_parse_and_verify() {
+    use meshmend::service::auth::Keys;
+    let k = Keys::parse(
+        Some("portal:0123456789abcdef0123, lab-service:fedcba9876543210fedc:active=2:upload=1m"),
+        Some("# comment\nadmin:aaaaaaaaaaaaaaaaaaaa\n\nops:bbbbbbbbbbbbbbbbbbbb\n"),
+        &["ops".to_string()],
+        5,
+    )
+    .unwrap();
+    let p = k.verify("0123456789abcdef0123").unwrap();
+    assert_eq!((p.name.as_str(), p.admin, p.max_active, p.max_upload), ("portal", false, 5, None));
+    let l = k.verify("fedcba9876543210fedc").unwrap();
+    assert_eq!((l.max_active, l.max_upload), (2, Some(1 << 20)));
+    assert!(k.verify("aaaaaaaaaaaaaaaaaaaa").unwrap().admin);
+    assert!(k.verify("bbbbbbbbbbbbbbbbbbbb").unwrap().admin);
+    assert!(k.verify("0123456789abcdef012").is_none());
+    assert!(k.verify("").is_none());
+    assert!(Keys::parse(Some("x"), None, &[], 0).is_err());
+    assert!(Keys::parse(Some("a:short"), None, &[], 0).is_err());
+    assert!(Keys::parse(Some("a:0123456789abcdef,b:0123456789abcdef"), None, &[], 0).is_err());
+    assert!(Keys::parse(Some("a:0123456789abcdef"), None, &["b".into()], 0).is_err());
+    assert!(Keys::parse(None, None, &[], 0).unwrap().is_empty());
+}
