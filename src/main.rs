@@ -51,6 +51,10 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// Write each hole's intermediate meshes here (relief mode): the coarse surface S with its
+        /// fill, and the working domain coloured by relief (red convex, blue concave).
+        #[arg(long)]
+        intermediates: Option<PathBuf>,
     },
     /// Run the HTTP service.
     Serve(meshmend::service::ServeArgs),
@@ -61,8 +65,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Holes { file, json } => cmd_holes(&file, json),
         Command::Convert { input, output, ascii } => cmd_convert(&input, &output, ascii),
-        Command::Fill { input, output, mode, params, report, quiet } => {
-            cmd_fill(&input, &output, mode.as_deref(), params.as_deref(), report, quiet)
+        Command::Fill { input, output, mode, params, report, quiet, intermediates } => {
+            cmd_fill(&input, &output, mode.as_deref(), params.as_deref(), report, quiet, intermediates.as_deref())
         }
         Command::Serve(args) => meshmend::service::serve(args),
     };
@@ -131,6 +135,7 @@ fn cmd_fill(
     params_path: Option<&std::path::Path>,
     print_report: bool,
     quiet: bool,
+    intermediates: Option<&std::path::Path>,
 ) -> Result<(), String> {
     use meshmend::fill::{FillParams, fill_holes, params::Mode};
     let mut params = match params_path {
@@ -146,6 +151,9 @@ fn cmd_fill(
             "smooth" => Mode::Smooth,
             other => return Err(format!("--mode: expected `relief` or `smooth`, got `{other}`")),
         };
+    }
+    if intermediates.is_some() {
+        params.debug_intermediates = true;
     }
     let format = match params.output.format {
         Some(f) => f,
@@ -175,6 +183,9 @@ fn cmd_fill(
     io::write_path(&outcome.mesh, output, format, &WriteOptions { binary: params.output.binary })
         .map_err(|e| format!("{}: {e}", output.display()))?;
     let write_s = t_write.elapsed().as_secs_f64();
+    if let Some(dir) = intermediates {
+        write_intermediates(dir, &outcome.intermediates)?;
+    }
     let r = &outcome.report;
     for w in &r.warnings {
         eprintln!("warning: {w}");
@@ -194,6 +205,34 @@ fn cmd_fill(
     println!("PEER_INFO {}", serde_json::json!({ "fill_s": r.seconds }));
     if print_report {
         println!("{}", serde_json::to_string_pretty(r).expect("serializable"));
+    }
+    Ok(())
+}
+
+/// Writes `hole{i}-coarse.ply` (S with its fill) and `hole{i}-relief.ply` (the domain with the
+/// relief's normal component as colour) for each hole.
+fn write_intermediates(dir: &std::path::Path, items: &[(usize, meshmend::fill::relief_fill::ReliefDebug)]) -> Result<(), String> {
+    use meshmend::mesh::{ScalarKind, VertexProperty};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for (li, d) in items {
+        let coarse = dir.join(format!("hole{li}-coarse.ply"));
+        io::write_path(&d.coarse, &coarse, io::Format::Ply, &WriteOptions { binary: true })
+            .map_err(|e| format!("{}: {e}", coarse.display()))?;
+        let mut colored = d.coarse.clone();
+        let scale = d.relief.iter().map(|r| r.y.abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        let channel = |name: &str, f: &dyn Fn(f64) -> f64| VertexProperty {
+            name: name.into(),
+            kind: ScalarKind::U8,
+            values: d.relief.iter().map(|r| (f(r.y / scale) * 255.0).round().clamp(0.0, 255.0)).collect(),
+        };
+        colored.vertex_props = vec![
+            channel("red", &|t| 0.5 + 0.5 * t.max(0.0)),
+            channel("green", &|t| 0.5 - 0.5 * t.abs()),
+            channel("blue", &|t| 0.5 + 0.5 * (-t).max(0.0)),
+        ];
+        let relief = dir.join(format!("hole{li}-relief.ply"));
+        io::write_path(&colored, &relief, io::Format::Ply, &WriteOptions { binary: true })
+            .map_err(|e| format!("{}: {e}", relief.display()))?;
     }
     Ok(())
 }

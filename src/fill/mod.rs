@@ -130,6 +130,8 @@ pub struct FillReport {
 pub struct FillOutcome {
     pub mesh: Mesh,
     pub report: FillReport,
+    /// Per hole (loop index), the intermediate meshes when `debug_intermediates` is set.
+    pub intermediates: Vec<(usize, relief_fill::ReliefDebug)>,
 }
 
 /// Fills the selected holes of a validated mesh. Original vertices and faces are copied
@@ -160,7 +162,8 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
     let smooth_params = SmoothFillParams::default();
-    let patches: Vec<Result<(HolePatch, Option<relief_fill::ReliefInfo>), FillError>> = selected
+    type HoleResult = (HolePatch, Option<relief_fill::ReliefInfo>, Option<relief_fill::ReliefDebug>);
+    let patches: Vec<Result<HoleResult, FillError>> = selected
         .par_iter()
         .map(|&li| {
             check_canceled(ctl)?;
@@ -168,14 +171,16 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params)
                 .map_err(|e| FillError::Hole { hole: li, reason: e.to_string() })?;
             let mut info = None;
+            let mut dbg = None;
             if params.mode == params::Mode::Relief && !patch.new_positions.is_empty() {
                 let canceled = || ctl.is_canceled();
                 // relief_fill leaves the smooth patch intact when it fails
                 let mut attempt = patch.clone();
                 match relief_fill::relief_fill(mesh, topo, &l.vertices, &mut attempt, params, &canceled) {
-                    Ok((ri, _debug)) => {
+                    Ok((ri, debug)) => {
                         patch = attempt;
                         info = Some(ri);
+                        dbg = debug;
                     }
                     Err(_) if ctl.is_canceled() => return Err(FillError::Canceled),
                     Err(reason) => {
@@ -186,15 +191,19 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             }
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             ctl.progress(Stage::CoarseFill, k as f64 / total as f64);
-            Ok((patch, info))
+            Ok((patch, info, dbg))
         })
         .collect();
 
     ctl.progress(Stage::Assemble, 1.0);
     let mut out = mesh.clone();
     let mut holes = Vec::with_capacity(selected.len());
+    let mut intermediates = Vec::new();
     for (&li, patch) in selected.iter().zip(patches) {
-        let (patch, info) = patch?;
+        let (patch, info, dbg) = patch?;
+        if let Some(d) = dbg {
+            intermediates.push((li, d));
+        }
         let l = &loops[li];
         let offset = out.positions.len() as u32;
         for &p in &patch.new_positions {
@@ -220,7 +229,7 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
         });
     }
     let report = FillReport { mode: params.mode, loops, holes, warnings, seconds: start.elapsed().as_secs_f64() };
-    Ok(FillOutcome { mesh: out, report })
+    Ok(FillOutcome { mesh: out, report, intermediates })
 }
 
 fn check_canceled(ctl: &dyn Control) -> Result<(), FillError> {
