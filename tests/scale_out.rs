@@ -204,6 +204,77 @@ fn killed_replica_job_is_finished_by_the_other() {
     drop(survivor);
 }
 
+/// A replica that *stalls* (SIGSTOP) mid-job loses its lease; the other takes the job over
+/// and finishes it (attempt 2). When the stalled one resumes (SIGCONT), its writes are fenced:
+/// it learns the job is no longer its own and discards its work ("lost"); the job keeps the
+/// takeover's state and result.
+#[test]
+fn stalled_replica_cannot_overwrite_the_takeover() {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let Some((db, endpoint, bucket)) = rt.block_on(shared_services("stalled_replica_cannot_overwrite_the_takeover")) else {
+        return;
+    };
+    let extra = [("MESHMEND_LEASE_SECONDS", "2"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "1200")];
+    let (da, dbb) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let a = ChildServer::start_env(da.path(), &replica_env(&db, &endpoint, &bucket, &extra));
+    let b = ChildServer::start_env(dbb.path(), &replica_env(&db, &endpoint, &bucket, &extra));
+    let (api_a, api_b) = (Api::new(&a.base), Api::new(&b.base));
+    let signal = |pid: u32, sig: &str| {
+        let ok = std::process::Command::new("kill").args([sig, &pid.to_string()]).status().map(|s| s.success());
+        assert!(matches!(ok, Ok(true)), "kill {sig} {pid}");
+    };
+    rt.block_on(async {
+        let portal = api_a.with_token(PORTAL);
+        let r = portal.submit(to_ply(&grid_with_holes(24, &[(4, 4, 3)])), "s.ply", Some(SMOOTH)).await;
+        assert_eq!(r.status, 202);
+        let id = r.json()["id"].as_str().unwrap().to_string();
+        portal.poll_until(&id, "running", |j| j["state"] == "running").await;
+        let mut holder = None;
+        for _ in 0..600 {
+            let (ba, bb) = (metric(&api_a, "meshmend_worker_busy").await, metric(&api_b, "meshmend_worker_busy").await);
+            if ba + bb >= 1.0 {
+                holder = Some(ba >= 1.0);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let a_holds = holder.expect("no replica reports the running job");
+        let (stalled_pid, stalled, other) =
+            if a_holds { (a.child.id(), api_a.clone(), api_b.clone()) } else { (b.child.id(), api_b.clone(), api_a.clone()) };
+        signal(stalled_pid, "-STOP");
+        let other_portal = other.with_token(PORTAL);
+        let j = other_portal.wait_terminal(&id).await;
+        assert_eq!(j["state"], "succeeded", "{j:#}");
+        assert_eq!(j["attempt"], 2, "{j:#}");
+        let before = other_portal.get(&format!("/v1/jobs/{id}/result")).await;
+        assert_eq!(before.status, 200);
+        signal(stalled_pid, "-CONT");
+        // The resumed replica finds its lease gone and drops its attempt.
+        let lost = "meshmend_job_attempts_total{outcome=\"lost\"}";
+        let mut seen = 0.0;
+        for _ in 0..1200 {
+            seen = metric(&stalled, lost).await;
+            if seen >= 1.0 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(25)).await;
+        }
+        assert_eq!(seen, 1.0, "the stalled replica recorded its attempt as lost");
+        let j2 = stalled.with_token(PORTAL).get(&format!("/v1/jobs/{id}")).await.json();
+        assert_eq!((j2["state"].as_str(), j2["attempt"].as_i64()), (Some("succeeded"), Some(2)), "{j2:#}");
+        assert_eq!(j2["result"], j["result"]);
+        for api in [&stalled, &other] {
+            let after = api.with_token(PORTAL).get(&format!("/v1/jobs/{id}/result")).await;
+            assert_eq!(after.status, 200);
+            assert!(after.body == before.body, "the result changed after the stalled replica resumed");
+        }
+        assert_eq!(metric(&stalled, "meshmend_job_attempts_total{outcome=\"succeeded\"}").await, 0.0);
+        api_a.assert_no_5xx();
+        api_b.assert_no_5xx();
+    });
+    drop((a, b));
+}
+
 /// The object store directly: a 20 MiB file goes up as a multipart upload and comes back
 /// streamed, byte for byte; missing keys are NotFound; delete_prefix removes a job folder.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
