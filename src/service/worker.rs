@@ -206,7 +206,8 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
         end(&st, &id, attempt, ttl, how, "failed", t0).await;
         return;
     };
-    let input = match st.blobs.local_path(&job.input_key).await {
+    // With an object store this downloads the upload: keep the lease alive meanwhile.
+    let input = match with_heartbeat(&st, &id, attempt, "load", st.blobs.local_path(&job.input_key)).await {
         Ok(p) => p,
         Err(blobs::BlobError::NotFound(_)) => {
             let how = fail_now(Problem::new(Kind::Internal, "the uploaded mesh is missing from storage"));
@@ -287,7 +288,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
         Ok(Ok(done)) => {
             let ext = meshes::format_name(done.format);
             let key = blobs::result_key(&id, attempt, ext);
-            let bytes = match st.blobs.put_file(&key, &out).await {
+            let bytes = match with_heartbeat(&st, &id, attempt, "write", st.blobs.put_file(&key, &out)).await {
                 Ok(b) => b,
                 Err(e) => {
                     let _ = tokio::fs::remove_file(&out).await;
@@ -373,6 +374,33 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
             warn!(%msg, "attempt failed; will retry");
             let how = Finish::Retry { error: Problem::internal(msg).to_json(), run_at: now + backoff_ms(attempt) };
             end(&st, &id, attempt, ttl, how, "retried", t0).await;
+        }
+    }
+}
+
+/// Runs `fut` (a blob transfer, which may take a while for a big mesh on an object store)
+/// while renewing the job's lease. A lost lease is not acted on here: the fenced write that
+/// follows the transfer finds out.
+async fn with_heartbeat<T>(
+    st: &AppState,
+    id: &str,
+    attempt: i64,
+    stage: &'static str,
+    fut: impl std::future::Future<Output = T>,
+) -> T {
+    tokio::pin!(fut);
+    let mut tick = tokio::time::interval(st.cfg.heartbeat());
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tick.tick().await;
+    loop {
+        tokio::select! {
+            r = &mut fut => return r,
+            _ = tick.tick() => {
+                let progress = if stage == "write" { 0.95 } else { 0.0 };
+                if let Err(e) = st.store.heartbeat(id, attempt, now_ms(), st.cfg.lease_ms(), Some(stage), progress).await {
+                    warn!(error = %e, "heartbeat failed");
+                }
+            }
         }
     }
 }
