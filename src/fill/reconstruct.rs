@@ -67,3 +67,42 @@ pub fn reconstruct(
     }
     Ok(())
 }
+
+/// Fourth-order low-pass of a per-vertex field over a whole mesh (free boundary):
+/// `(A + t·Lc·A⁻¹·Lc)·y = A·f`, gain `1/(1 + t·k⁴)`.
+pub fn bilaplacian_lowpass(
+    positions: &[Vec3],
+    topo: &crate::mesh::topology::Topology,
+    field: &[Vec3],
+    t: f64,
+) -> Result<Vec<Vec3>, SolveError> {
+    let n = positions.len();
+    let (lower, _) = crate::geometry::laplacian::cotan_matrix_lower(positions, topo);
+    let areas = crate::geometry::laplacian::vertex_areas(positions, topo);
+    let mean_area = areas.iter().sum::<f64>() / n.max(1) as f64;
+    let area = |i: usize| areas[i].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
+    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for &(i, j, w) in &lower {
+        rows[i].push((j, w));
+        if i != j {
+            rows[j].push((i, w));
+        }
+    }
+    let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+    for (k, row) in rows.iter().enumerate() {
+        let s = t / area(k);
+        for &(j, lj) in row {
+            for &(i, li) in row {
+                if i <= j {
+                    trip.push((j, i, lj * li * s));
+                }
+            }
+        }
+    }
+    let mut rhs = Vec::with_capacity(n);
+    for i in 0..n {
+        trip.push((i, i, area(i)));
+        rhs.push(field[i] * area(i));
+    }
+    SpdSolver::new(n, &trip)?.solve(&rhs)
+}

@@ -8,7 +8,10 @@ use std::time::Instant;
 use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
-use super::reconstruct::{drift_weight, reconstruct};
+use super::reconstruct::{bilaplacian_lowpass, drift_weight, reconstruct};
+
+const RELIEF_HIGHPASS: bool = true;
+const DRIFT_CUTOFF_WINDOWS: f64 = 3.0;
 use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
 use super::smooth_fill::HolePatch;
@@ -126,21 +129,34 @@ pub fn relief_fill(
     };
     times.push(StageTime { stage: "synthesize", seconds: t.elapsed().as_secs_f64() });
 
+    // Net sources in the synthesized relief (half a dome copied next to the other half of
+    // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
+    // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
+    // ≈ 0 and passes untouched.
+    let mut synth_relief = synth.relief.clone();
+    if RELIEF_HIGHPASS {
+        let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
+        let mean = if count > 0 { sum / count as f64 } else { Vec3::zeros() };
+        let dev: Vec<Vec3> = (0..nd).map(|v| if state[v] == ReliefState::Invalid { Vec3::zeros() } else { synth_relief[v] - mean }).collect();
+        let kc = 2.0 * std::f64::consts::PI / (2.0 * window);
+        let low = bilaplacian_lowpass(&s, &dom.topology, &dev, 1.0 / kc.powi(4)).map_err(|e| format!("relief low-pass: {e}"))?;
+        for v in nr..nd {
+            synth_relief[v] -= low[v];
+        }
+    }
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
     let t = Instant::now();
     let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();
     let sys = cotan_dirichlet_system(&s, &dom.topology, &free);
-    let solver = sys.solver().map_err(|e| format!("reconstruction: {e}"))?;
-    let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth.relief[v] } else { Vec3::zeros() }).collect();
-    // Reference low-pass surface: the coarse fill carried to O's boundary by the harmonic
-    // extension of O − S (Dirichlet solve with δ = 0).
-    let mut d: Vec<Vec3> = (0..nd).map(|v| if v < nr { dom.positions[v] - s[v] } else { Vec3::zeros() }).collect();
-    let zeros = vec![Vec3::zeros(); nd];
-    sys.solve_into(&solver, &zeros, &mut d).map_err(|e| format!("reconstruction: {e}"))?;
-    let reference: Vec<Vec3> = (0..nd).map(|v| s[v] + d[v]).collect();
+    let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth_relief[v] } else { Vec3::zeros() }).collect();
+    // Reference low-pass surface: the coarse fill itself. (Carrying it to O's boundary with
+    // the harmonic extension of O − S would spread the loop's mean relief over the whole hole:
+    // a loop that runs between sparse domes would sink the fill to the domes' base.) Near
+    // the loop the solution blends from O's anchors to S within ≈ one cut-off length.
+    let reference = &s;
     let mut x = dom.positions.clone();
-    let mu = drift_weight(2.0 * window);
-    reconstruct(&sys, &delta, &reference, mu, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
+    let mu = drift_weight(DRIFT_CUTOFF_WINDOWS * window);
+    reconstruct(&sys, &delta, reference, mu, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
     times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
 
     let t = Instant::now();
