@@ -100,6 +100,7 @@ fn two_replicas_share_one_queue_and_one_store() {
             let j = reader.wait_terminal(id).await;
             assert_eq!(j["state"], "succeeded", "{j:#}");
             assert_eq!(j["attempt"], 1, "done once: {j:#}");
+            assert_eq!(j["owner"], if token == PORTAL { "portal" } else { "lab-service" }, "{j:#}");
             // The result, from both replicas, byte for byte the same.
             let mut got = Vec::new();
             for r in &replicas {
