@@ -902,7 +902,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: normal, weight: 0.5}
+          signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
           output: {format: null, binary: true}
           debug_intermediates: false
@@ -948,7 +948,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: normal, weight: 0.5}
+          signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
           output: {format: null, binary: true}
           debug_intermediates: false
