@@ -854,7 +854,7 @@ components:
             metric:
               type: string
               enum: [normal, curvature, mixed]
-              default: normal
+              default: mixed
             weight:
               type: number
               minimum: 0
