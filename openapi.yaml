@@ -731,6 +731,16 @@ components:
           type: number
         offset_radius:
           type: [number, 'null']
+          description: Geodesic radius of the exemplar ring used (relief mode).
+        exemplar_area_ratio:
+          type: [number, 'null']
+          description: Exemplar ring area over the hole's (relief mode).
+        exemplars:
+          type: [integer, 'null']
+          description: Exemplar vertices with a complete signature window (relief mode).
+        relief:
+          type: boolean
+          description: Whether the hole received synthesized relief (false in smooth mode, or when relief was impossible for this hole; its warnings say why).
         vertices_added:
           type: integer
         faces_added:
