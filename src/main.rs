@@ -200,7 +200,15 @@ fn cmd_fill(
             eprintln!("  warning: {w}");
         }
     }
-    eprintln!("filled {} hole(s) in {:.3}s (read {:.3}s, write {:.3}s)", r.holes.len(), r.seconds, read_s, write_s);
+    let stages: Vec<String> = r.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
+    eprintln!(
+        "filled {} hole(s) in {:.3}s ({}; read {:.3}s, write {:.3}s)",
+        r.holes.len(),
+        r.seconds,
+        stages.join(", "),
+        read_s,
+        write_s
+    );
     // The benchmark harness reads the in-library fill time from this line.
     println!("PEER_INFO {}", serde_json::json!({ "fill_s": r.seconds }));
     if print_report {

@@ -122,6 +122,9 @@ pub struct FillReport {
     pub loops: Vec<BoundaryLoop>,
     pub holes: Vec<HoleReport>,
     pub warnings: Vec<String>,
+    /// Whole-call stages: `select` (loops, classification, selection), `holes` (all holes,
+    /// in parallel), `assemble` (copying the output).
+    pub stage_times: Vec<StageTime>,
     pub seconds: f64,
 }
 
@@ -158,6 +161,8 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     }
     ctl.progress(Stage::Select, 0.0);
     check_canceled(ctl)?;
+    let select_s = start.elapsed().as_secs_f64();
+    let t_holes = Instant::now();
 
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
@@ -196,6 +201,8 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
         .collect();
 
     ctl.progress(Stage::Assemble, 1.0);
+    let holes_s = t_holes.elapsed().as_secs_f64();
+    let t_assemble = Instant::now();
     let mut out = mesh.clone();
     let mut holes = Vec::with_capacity(selected.len());
     let mut intermediates = Vec::new();
@@ -228,7 +235,13 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
             warnings: patch.warnings,
         });
     }
-    let report = FillReport { mode: params.mode, loops, holes, warnings, seconds: start.elapsed().as_secs_f64() };
+    let stage_times = vec![
+        StageTime { stage: "select", seconds: select_s },
+        StageTime { stage: "holes", seconds: holes_s },
+        StageTime { stage: "assemble", seconds: t_assemble.elapsed().as_secs_f64() },
+    ];
+    let report =
+        FillReport { mode: params.mode, loops, holes, warnings, stage_times, seconds: start.elapsed().as_secs_f64() };
     Ok(FillOutcome { mesh: out, report, intermediates })
 }
 
