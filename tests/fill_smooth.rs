@@ -160,3 +160,30 @@ fn large_loop_fills_without_cubic_search() {
         assert!(p.z.abs() < 1e-6);
     }
 }
+
+#[test]
+fn narrow_hole_with_bridging_edges_fills_manifold() {
+    // A U-shaped hole around a two-cell peninsula: the peninsula's cross edges join two
+    // vertices of the same loop (bridges). Using one as a fill diagonal would make it
+    // non-manifold.
+    use meshmend::mesh::generate::{compact, square_grid};
+    let (nx, ny) = (6usize, 6usize);
+    let grid = square_grid(nx, ny, 1.0);
+    let removed = [(1, 1), (1, 2), (1, 3), (3, 1), (3, 2), (3, 3), (2, 1)];
+    let faces: Vec<[u32; 3]> = grid
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(f, _)| {
+            let cell = f / 2;
+            !removed.contains(&(cell % nx, cell / nx))
+        })
+        .map(|(_, f)| *f)
+        .collect();
+    let input = compact(&grid, faces);
+    for mode in [Mode::Smooth, Mode::Relief] {
+        let out = fill(&input, &FillParams { mode, ..FillParams::default() });
+        check_invariants(&input, &out.mesh, 1);
+        assert!(out.report.holes[0].warnings.iter().any(|w| w.contains("bridge")), "{:?}", out.report.holes[0].warnings);
+    }
+}

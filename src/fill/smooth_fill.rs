@@ -67,7 +67,27 @@ pub fn smooth_fill(
             if l > 0.0 { s / l } else { s }
         })
         .collect();
-    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &params.triangulate);
+    // Bridges: loop vertices already joined by a surface edge that is not a loop edge.
+    let mut forbidden = std::collections::HashSet::new();
+    {
+        let index_of: std::collections::HashMap<u32, u32> =
+            loop_vertices.iter().enumerate().map(|(i, &v)| (v, i as u32)).collect();
+        for (i, &v) in loop_vertices.iter().enumerate() {
+            for u in topo.neighbors(v) {
+                if let Some(&j) = index_of.get(&u) {
+                    let (a, b) = ((i as u32).min(j), (i as u32).max(j));
+                    let consecutive = b == a + 1 || (a == 0 && b as usize == n - 1);
+                    if !consecutive {
+                        forbidden.insert((a, b));
+                    }
+                }
+            }
+        }
+    }
+    if !forbidden.is_empty() {
+        warnings.push(format!("{} surface edge(s) bridge the loop; the fill avoids them", forbidden.len()));
+    }
+    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate);
     if tri.splits > 0 {
         warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }

@@ -7,6 +7,8 @@
 //! the loop's edge length) until every piece is small enough, so a loop of thousands of edges
 //! fills in milliseconds instead of the minutes a full cubic search would take.
 
+use std::collections::HashSet;
+
 use crate::mesh::Vec3;
 
 /// Tuning of the triangulation.
@@ -37,10 +39,15 @@ pub struct Triangulation {
 /// `edge_normals[i]` is the normal of the original face on edge `i → i+1` (its dihedral angle
 /// with the fill counts, for a smooth seam); `vertex_normals[i]` the surface normal at
 /// `points[i]`, used to keep splitting chords inside the hole.
+///
+/// `forbidden` lists pairs of loop indices `(i, j)`, `i < j`, already joined by an edge of the
+/// surrounding surface (a "bridge" across a narrow hole): using them as a diagonal would make
+/// that edge non-manifold, so no triangle or chord may use them.
 pub fn triangulate_hole(
     points: &[Vec3],
     edge_normals: &[Vec3],
     vertex_normals: &[Vec3],
+    forbidden: &HashSet<(u32, u32)>,
     params: &TriangulateParams,
 ) -> Triangulation {
     let n = points.len();
@@ -56,10 +63,10 @@ pub fn triangulate_hole(
     let mut work = vec![(first, first_normals)];
     while let Some((ids, normals)) = work.pop() {
         if ids.len() <= params.max_dp_vertices.max(3) {
-            liepa_dp(&all, &ids, &normals, &mut out.triangles);
+            liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
             continue;
         }
-        let (a, b) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied());
+        let (a, b) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden);
         out.splits += 1;
         let (pa, pb) = (all[ids[a] as usize], all[ids[b] as usize]);
         let inserted = (((pb - pa).norm() / mean_edge).round() as usize).saturating_sub(1);
@@ -98,7 +105,12 @@ pub fn triangulate_hole(
 /// least a quarter of the vertices, the chord leaves both ends towards the hole side (so it
 /// does not cut across surface that is not missing), and among those the chord is shortest
 /// relative to the loop arc it cuts off.
-fn split_chord(all: &[Vec3], ids: &[u32], vertex_normal: impl Fn(u32) -> Option<Vec3>) -> (usize, usize) {
+fn split_chord(
+    all: &[Vec3],
+    ids: &[u32],
+    vertex_normal: impl Fn(u32) -> Option<Vec3>,
+    forbidden: &HashSet<(u32, u32)>,
+) -> (usize, usize) {
     let m = ids.len();
     let p = |i: usize| all[ids[i % m] as usize];
     let mut arc = vec![0.0; m + 1];
@@ -127,7 +139,9 @@ fn split_chord(all: &[Vec3], ids: &[u32], vertex_normal: impl Fn(u32) -> Option<
             let d = chord.norm();
             let cut = (arc[b] - arc[a]).min(total - (arc[b] - arc[a]));
             let ratio = d / cut.max(f64::MIN_POSITIVE);
-            let inside = inward[a].is_none_or(|w| w.dot(&chord) > 0.0) && inward[b].is_none_or(|w| w.dot(&chord) < 0.0);
+            let inside = inward[a].is_none_or(|w| w.dot(&chord) > 0.0)
+                && inward[b].is_none_or(|w| w.dot(&chord) < 0.0)
+                && !is_forbidden(forbidden, ids[a], ids[b]);
             let better = match best {
                 None => true,
                 Some((bi, br, _, _)) => (inside && !bi) || (inside == bi && ratio < br),
@@ -159,8 +173,12 @@ fn bend(a: &Vec3, b: &Vec3) -> f64 {
     1.0 - a.dot(b)
 }
 
+fn is_forbidden(forbidden: &HashSet<(u32, u32)>, a: u32, b: u32) -> bool {
+    !forbidden.is_empty() && forbidden.contains(&(a.min(b), a.max(b)))
+}
+
 /// Liepa's dynamic program on the polygon `ids` (sub-loop of `all`), appending triangles.
-fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], tris: &mut Vec<[u32; 3]>) {
+fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &HashSet<(u32, u32)>, tris: &mut Vec<[u32; 3]>) {
     let n = ids.len();
     if n == 3 {
         tris.push([ids[2], ids[1], ids[0]]);
@@ -180,6 +198,12 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], tris: &mut Vec<
     for gap in 2..n {
         for i in 0..n - gap {
             let k = i + gap;
+            if !(i == 0 && k == n - 1) && is_forbidden(forbidden, ids[i], ids[k]) {
+                // no triangulation may use this diagonal
+                cost[idx(i, k)] = Cost { angle: f64::INFINITY, area: f64::INFINITY };
+                choice[idx(i, k)] = (i + 1) as u32;
+                continue;
+            }
             let mut best = Cost { angle: f64::INFINITY, area: f64::INFINITY };
             let mut best_m = u32::MAX;
             let mut best_n = Vec3::zeros();
@@ -226,5 +250,32 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], tris: &mut Vec<
         tris.push([ids[k], ids[m], ids[i]]);
         stack.push((i, m));
         stack.push((m, k));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn diagonal(tris: &[[u32; 3]]) -> (u32, u32) {
+        // the one edge of a two-triangle quad that both triangles share
+        let edges = |t: &[u32; 3]| [(t[0].min(t[1]), t[0].max(t[1])), (t[1].min(t[2]), t[1].max(t[2])), (t[2].min(t[0]), t[2].max(t[0]))];
+        let a = edges(&tris[0]);
+        let b = edges(&tris[1]);
+        *a.iter().find(|e| b.contains(e)).expect("two triangles share the diagonal")
+    }
+
+    #[test]
+    fn forbidden_diagonal_is_never_used() {
+        let pts = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.2, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+        let up = [Vec3::z(); 4];
+        let free = triangulate_hole(&pts, &up, &up, &HashSet::new(), &TriangulateParams::default());
+        assert_eq!(free.triangles.len(), 2);
+        let used = diagonal(&free.triangles);
+        let forbidden: HashSet<(u32, u32)> = [used].into_iter().collect();
+        let constrained = triangulate_hole(&pts, &up, &up, &forbidden, &TriangulateParams::default());
+        let other = diagonal(&constrained.triangles);
+        assert_ne!(other, used);
+        assert!(other == (0, 2) || other == (1, 3));
     }
 }
