@@ -702,6 +702,28 @@ components:
       type: object
       required: [mode, loops, holes, warnings, seconds]
       properties:
+        failed:
+          type: array
+          description: Selected holes that could not be filled and were left open, with the reason.
+          items:
+            type: object
+            required: [loop_index, reason]
+            properties:
+              loop_index:
+                type: integer
+              reason:
+                type: string
+        stage_times:
+          type: array
+          description: Whole-call stages (select, holes, assemble), seconds.
+          items:
+            type: object
+            required: [stage, seconds]
+            properties:
+              stage:
+                type: string
+              seconds:
+                type: number
         mode:
           type: string
           enum: [relief, smooth]

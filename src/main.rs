@@ -190,6 +190,9 @@ fn cmd_fill(
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
+    for f in &r.failed {
+        eprintln!("warning: hole (loop {}) NOT filled, left open: {}", f.loop_index, f.reason);
+    }
     for h in &r.holes {
         let stages: Vec<String> = h.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
         eprintln!(

@@ -187,3 +187,36 @@ fn narrow_hole_with_bridging_edges_fills_manifold() {
         assert!(out.report.holes[0].warnings.iter().any(|w| w.contains("bridge")), "{:?}", out.report.holes[0].warnings);
     }
 }
+
+#[test]
+fn zero_width_crack_longer_than_the_dynamic_program_fills() {
+    // A slit of 130 cells whose two sides are duplicate vertices (a seam in a scan): a loop of
+    // 260 edges of zero width. Splitting must still make progress, and the fill must close it.
+    use meshmend::mesh::generate::square_grid;
+    let (nx, ny, row, from, to) = (140usize, 4usize, 2usize, 5usize, 135usize);
+    let mut m = square_grid(nx, ny, 1.0);
+    let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    // duplicate the slit's interior vertices for the faces above it
+    let mut twin = std::collections::HashMap::new();
+    for i in from + 1..to {
+        let p = m.positions[id(i, row) as usize];
+        m.positions.push(p);
+        twin.insert(id(i, row), (m.positions.len() - 1) as u32);
+    }
+    for (f, face) in m.faces.iter_mut().enumerate() {
+        let cell_row = (f / 2) / nx;
+        if cell_row == row {
+            for v in face.iter_mut() {
+                if let Some(&t) = twin.get(v) {
+                    *v = t;
+                }
+            }
+        }
+    }
+    let input = m;
+    for mode in [Mode::Smooth, Mode::Relief] {
+        let out = fill(&input, &FillParams { mode, holes: HoleSelection::MaxBoundaryEdges(1000), ..FillParams::default() });
+        assert!(out.report.failed.is_empty(), "{:?}", out.report.failed);
+        check_invariants(&input, &out.mesh, 1);
+    }
+}

@@ -114,6 +114,13 @@ pub struct HoleReport {
     pub warnings: Vec<String>,
 }
 
+/// A selected hole left open because its fill failed.
+#[derive(Clone, Debug, Serialize)]
+pub struct FailedHole {
+    pub loop_index: usize,
+    pub reason: String,
+}
+
 /// The report of a whole fill.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct FillReport {
@@ -121,6 +128,8 @@ pub struct FillReport {
     /// Every boundary loop found, with its outer classification.
     pub loops: Vec<BoundaryLoop>,
     pub holes: Vec<HoleReport>,
+    /// Selected holes that could not be filled (left open), with the reason.
+    pub failed: Vec<FailedHole>,
     pub warnings: Vec<String>,
     /// Whole-call stages: `select` (loops, classification, selection), `holes` (all holes,
     /// in parallel), `assemble` (copying the output).
@@ -206,8 +215,17 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     let mut out = mesh.clone();
     let mut holes = Vec::with_capacity(selected.len());
     let mut intermediates = Vec::new();
+    let mut failed = Vec::new();
     for (&li, patch) in selected.iter().zip(patches) {
-        let (patch, info, dbg) = patch?;
+        // A hole that cannot be filled stays open and is reported; the others are kept.
+        let (patch, info, dbg) = match patch {
+            Ok(x) => x,
+            Err(FillError::Canceled) => return Err(FillError::Canceled),
+            Err(e) => {
+                failed.push(FailedHole { loop_index: li, reason: e.to_string() });
+                continue;
+            }
+        };
         if let Some(d) = dbg {
             intermediates.push((li, d));
         }
@@ -240,8 +258,21 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
         StageTime { stage: "holes", seconds: holes_s },
         StageTime { stage: "assemble", seconds: t_assemble.elapsed().as_secs_f64() },
     ];
-    let report =
-        FillReport { mode: params.mode, loops, holes, warnings, stage_times, seconds: start.elapsed().as_secs_f64() };
+    if holes.is_empty() {
+        if let Some(f) = failed.first() {
+            // nothing could be filled: that is a failure, not an empty success
+            return Err(FillError::Hole { hole: f.loop_index, reason: f.reason.clone() });
+        }
+    }
+    let report = FillReport {
+        mode: params.mode,
+        loops,
+        holes,
+        failed,
+        warnings,
+        stage_times,
+        seconds: start.elapsed().as_secs_f64(),
+    };
     Ok(FillOutcome { mesh: out, report, intermediates })
 }
 

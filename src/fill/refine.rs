@@ -57,7 +57,10 @@ pub fn refine_patch(patch: &mut Patch, params: &RefineParams) -> Result<usize, S
             let p = t.map(|v| patch.positions[v as usize]);
             let c = (p[0] + p[1] + p[2]) / 3.0;
             let sc = t.iter().map(|&v| patch.sigma[v as usize]).sum::<f64>() / 3.0;
-            let split = (0..3).all(|i| {
+            // A (near-)degenerate triangle (collinear corners, e.g. along a crack) is never
+            // split: its centroid would make zero-area faces that no solve can place.
+            let area2 = (p[1] - p[0]).cross(&(p[2] - p[0])).norm();
+            let split = area2 > 1e-6 * sc * sc && (0..3).all(|i| {
                 let d = params.density * (c - p[i]).norm();
                 d > sc && d > patch.sigma[t[i] as usize]
             });

@@ -66,10 +66,16 @@ pub fn triangulate_hole(
             liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
             continue;
         }
-        let (a, b) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden);
+        let Some((a, b, inserted)) =
+            split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge)
+        else {
+            // no chord both crosses the hole and shrinks the loop (e.g. a zero-width crack):
+            // solve this piece directly
+            liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
+            continue;
+        };
         out.splits += 1;
         let (pa, pb) = (all[ids[a] as usize], all[ids[b] as usize]);
-        let inserted = (((pb - pa).norm() / mean_edge).round() as usize).saturating_sub(1);
         let path: Vec<u32> = (1..=inserted)
             .map(|s| {
                 let t = s as f64 / (inserted + 1) as f64;
@@ -105,12 +111,15 @@ pub fn triangulate_hole(
 /// least a quarter of the vertices, the chord leaves both ends towards the hole side (so it
 /// does not cut across surface that is not missing), and among those the chord is shortest
 /// relative to the loop arc it cuts off.
+/// Returns `(a, b, points to insert on the chord)`, or `None` when no chord crosses the hole
+/// while making both pieces shorter than the loop.
 fn split_chord(
     all: &[Vec3],
     ids: &[u32],
     vertex_normal: impl Fn(u32) -> Option<Vec3>,
     forbidden: &HashSet<(u32, u32)>,
-) -> (usize, usize) {
+    mean_edge: f64,
+) -> Option<(usize, usize, usize)> {
     let m = ids.len();
     let p = |i: usize| all[ids[i % m] as usize];
     let mut arc = vec![0.0; m + 1];
@@ -129,7 +138,7 @@ fn split_chord(
         })
         .collect();
     let min_gap = (m / 4).max(2);
-    let mut best: Option<(bool, f64, usize, usize)> = None;
+    let mut best: Option<(bool, f64, usize, usize, usize)> = None;
     for a in 0..m {
         for b in a + min_gap..m {
             if m - (b - a) < min_gap {
@@ -139,20 +148,36 @@ fn split_chord(
             let d = chord.norm();
             let cut = (arc[b] - arc[a]).min(total - (arc[b] - arc[a]));
             let ratio = d / cut.max(f64::MIN_POSITIVE);
-            let inside = inward[a].is_none_or(|w| w.dot(&chord) > 0.0)
-                && inward[b].is_none_or(|w| w.dot(&chord) < 0.0)
-                && !is_forbidden(forbidden, ids[a], ids[b]);
+            if is_forbidden(forbidden, ids[a], ids[b]) {
+                continue;
+            }
+            // Both pieces must shrink, or splitting never ends (a chord along a crack).
+            let steps = d / mean_edge;
+            if !steps.is_finite() {
+                continue;
+            }
+            let inserted = (steps.round() as usize).saturating_sub(1);
+            if (b - a) + 1 + inserted >= m || (m - (b - a)) + 1 + inserted >= m {
+                continue;
+            }
+            // Vertices inserted on earlier chords have no normal: any direction is fine there.
+            // A loop vertex whose tangent vanishes (the tip of a crack) gives no direction and
+            // accepts none.
+            let toward = |i: usize, sign: f64| match (&inward[i], vertex_normal(ids[i]).is_some()) {
+                (Some(w), _) => sign * w.dot(&chord) > 0.0,
+                (None, has_normal) => !has_normal,
+            };
+            let inside = toward(a, 1.0) && toward(b, -1.0);
             let better = match best {
                 None => true,
-                Some((bi, br, _, _)) => (inside && !bi) || (inside == bi && ratio < br),
+                Some((bi, br, _, _, _)) => (inside && !bi) || (inside == bi && ratio < br),
             };
             if better {
-                best = Some((inside, ratio, a, b));
+                best = Some((inside, ratio, a, b, inserted));
             }
         }
     }
-    let (_, _, a, b) = best.expect("a loop longer than 8 vertices has a chord");
-    (a, b)
+    best.map(|(_, _, a, b, inserted)| (a, b, inserted))
 }
 
 #[derive(Clone, Copy)]
