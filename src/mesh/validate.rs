@@ -16,6 +16,8 @@ pub enum MeshError {
     Empty,
     #[error("vertex {vertex} has a non-finite coordinate ({value})")]
     NonFinite { vertex: usize, value: f64 },
+    #[error("vertex {vertex} has a coordinate of magnitude {value:e}, beyond {MAX_COORDINATE:e}: squared lengths and areas would overflow; rescale the mesh")]
+    CoordinateTooLarge { vertex: usize, value: f64 },
     #[error(transparent)]
     Topology(#[from] TopologyError),
 }
@@ -28,12 +30,19 @@ pub struct Prepared {
     pub warnings: Vec<String>,
 }
 
-/// Checks finiteness and index range; cheap, no allocation.
+/// Largest coordinate magnitude accepted: squared lengths and products of areas must stay
+/// finite in f64 (≈1.8e308).
+pub const MAX_COORDINATE: f64 = 1e75;
+
+/// Checks finiteness, magnitude and index range; cheap, no allocation.
 pub fn check_values(mesh: &Mesh) -> Result<(), MeshError> {
     for (i, p) in mesh.positions.iter().enumerate() {
         for &c in p.iter() {
             if !c.is_finite() {
                 return Err(MeshError::NonFinite { vertex: i, value: c });
+            }
+            if c.abs() > MAX_COORDINATE {
+                return Err(MeshError::CoordinateTooLarge { vertex: i, value: c });
             }
         }
     }
@@ -78,4 +87,18 @@ pub fn prepare(mut mesh: Mesh) -> Result<Prepared, MeshError> {
         Err(e) => return Err(e.into()),
     };
     Ok(Prepared { mesh, topology, warnings })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::Vec3;
+
+    #[test]
+    fn huge_and_non_finite_coordinates_are_named() {
+        let tri = |z: f64| Mesh::new(vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, z)], vec![[0, 1, 2]]);
+        assert!(matches!(prepare(tri(1e200)), Err(MeshError::CoordinateTooLarge { vertex: 2, .. })));
+        assert!(matches!(prepare(tri(f64::NAN)), Err(MeshError::NonFinite { vertex: 2, .. })));
+        assert!(prepare(tri(1e70)).is_ok());
+    }
 }
