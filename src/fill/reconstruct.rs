@@ -41,8 +41,7 @@ pub fn reconstruct(
             rows[j].push((i, w));
         }
     }
-    let mut b = sys.rhs(delta, x);
-    let _ = &mut b;
+    let b = sys.rhs(delta, x);
     let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
     let mut rhs = vec![Vec3::zeros(); n];
     for i in 0..n {

@@ -10,7 +10,6 @@ use nalgebra::Matrix2;
 use super::coarse::coarse_surface;
 use super::reconstruct::{bilaplacian_lowpass, drift_weight, reconstruct};
 
-const RELIEF_HIGHPASS: bool = true;
 const DRIFT_CUTOFF_WINDOWS: f64 = 3.0;
 use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
@@ -134,7 +133,7 @@ pub fn relief_fill(
     // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
     // ≈ 0 and passes untouched.
     let mut synth_relief = synth.relief.clone();
-    if RELIEF_HIGHPASS {
+    {
         let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
         let mean = if count > 0 { sum / count as f64 } else { Vec3::zeros() };
         let dev: Vec<Vec3> = (0..nd).map(|v| if state[v] == ReliefState::Invalid { Vec3::zeros() } else { synth_relief[v] - mean }).collect();
