@@ -509,7 +509,11 @@ async fn large_uploads_are_validated_by_the_worker(db: Db) {
     let r = api.submit(to_ply(&mesh), "late.ply", Some(SMOOTH)).await;
     assert_eq!(r.status, 202);
     let job = r.json();
-    assert_eq!(job["input"]["validated"], false);
+    // Not validated at submission; a fast worker may already have claimed (and read) it by
+    // the time the answer is written, so only a still-queued job must show `false`.
+    if job["state"] == "queued" {
+        assert_eq!(job["input"]["validated"], false, "{job:#}");
+    }
     let id = job["id"].as_str().unwrap().to_string();
     let done = api.wait_terminal(&id).await;
     assert_eq!(done["state"], "succeeded", "{done:#}");
