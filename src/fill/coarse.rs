@@ -2,20 +2,20 @@
 //! smoothed so that only the low frequencies remain, then the fill is faired against the
 //! smoothed surroundings (not the bumpy ones).
 //!
-//! Two smoothers. `Implicit` (default): one step `(A + t·Lc)·P' = A·P` (cotangent stiffness,
-//! barycentric areas) which damps a wave of wavelength λ by `1/(1 + t·(2π/λ)²)`; `t` is tied
-//! to the signature window so that relief at the window's scale is damped to ≈5%, i.e. fully
-//! separated. `Explicit`: the thesis' curvature flow `P ← P + λ·L̂(P)` with normalized cotangent
-//! weights. In both, the rim of the region stays fixed, and the hole loop is smoothed as a
-//! curve over its two boundary neighbours with `1/|e|` weights; its motion is kept along the
-//! surface normal only, so the loop loses its relief without shrinking (curve-shortening would
-//! pull the loop inward and stretch the region's faces next to it).
+//! Two smoothers. `Implicit` (default): one bi-Laplacian solve over the whole domain D,
+//! `min Σ|Lc·x|²/A + (1/t)·Σ_region A·|x − O|²`, rim fixed, the fill's vertices free and without
+//! data: the region is low-passed with gain `1/(1 + t·κ⁴)` (a sphere's curvature is kept, relief
+//! at the window scale is damped to ≈5 %, `t` tied to the window) and the fill is the smooth
+//! continuation of the low-passed surroundings, loop included — no step between the two.
+//! `Explicit`: the thesis' curvature flow `P ← P + λ·L̂(P)` with normalized cotangent weights,
+//! the rim fixed and the hole loop smoothed as a curve over its two boundary neighbours with
+//! `1/|e|` weights (motion along the surface normal, so the loop does not shrink); then the fill
+//! is faired against the smoothed surroundings.
 
-use super::fair::{FairError, fair_patch, fair_with_data};
+use super::fair::{FairError, fair_patch, fair_with_data_weights};
 use super::offset::Domain;
 use super::params::{Smoothing, SmoothingMethod};
 use crate::geometry::laplacian::cotan_weights;
-use crate::geometry::sparse::SpdSolver;
 use crate::geometry::vertex_normals;
 use crate::mesh::topology::{NONE, Topology};
 use crate::mesh::Vec3;
@@ -45,11 +45,17 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
     let mut s: Vec<Vec3> = region_pos.to_vec();
     match smoothing.method {
         SmoothingMethod::Implicit => {
+            // One solve over the whole domain, region and fill together, only the rim fixed:
+            // region vertices (the loop included) are low-passed, fill vertices carry no data
+            // and follow the smooth continuation of the low-passed surroundings. Smoothing the
+            // loop apart from the region (as a curve) left a step between the two that the
+            // fill carried inward as a bulge or a tilt of half the relief amplitude.
             let t = implicit_strength(window_length);
-            smooth_loop_implicit(&mut s, &dom.hole_loop, &normals, t)?;
-            // interior of the region, loop and rim fixed
-            let free: Vec<bool> = (0..nr).map(|v| !on_rim[v] && !on_loop[v]).collect();
-            fair_with_data(&mut s, region_faces, &free, 1.0 / t)?;
+            let mut all = dom.positions.clone();
+            let free: Vec<bool> = (0..all.len()).map(|v| v >= nr || !on_rim[v]).collect();
+            let weights: Vec<f64> = (0..all.len()).map(|v| if v < nr { 1.0 / t } else { 0.0 }).collect();
+            fair_with_data_weights(&mut all, &dom.faces, &free, &weights)?;
+            return Ok(all);
         }
         SmoothingMethod::Explicit => {
             let (hw, _) = cotan_weights(region_pos, &region_topo);
@@ -90,43 +96,4 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
     let free: Vec<bool> = (0..all.len()).map(|v| v >= nr).collect();
     fair_patch(&mut all, &dom.faces, &free)?;
     Ok(all)
-}
-
-/// Implicit curve smoothing of the hole loop, `(M + t·K·M⁻¹·K)x = M·x0` with `1/|e|` stiffness
-/// K and half-edge-length masses M (the 4th-order filter of the region, along the curve),
-/// displacement kept along the surface normal.
-fn smooth_loop_implicit(s: &mut [Vec3], hole_loop: &[u32], normals: &[Vec3], t: f64) -> Result<(), FairError> {
-    let m = hole_loop.len();
-    let p = |i: usize| s[hole_loop[i % m] as usize];
-    let len: Vec<f64> = (0..m).map(|i| (p(i + 1) - p(i)).norm().max(1e-300)).collect();
-    let mass: Vec<f64> = (0..m).map(|i| 0.5 * (len[(i + m - 1) % m] + len[i])).collect();
-    // K row i: (i-1: -1/l_{i-1}), (i: 1/l_{i-1} + 1/l_i), (i+1: -1/l_i)
-    let krow = |i: usize| -> [(usize, f64); 3] {
-        let (lp, ln) = (len[(i + m - 1) % m], len[i]);
-        [((i + m - 1) % m, -1.0 / lp), (i, 1.0 / lp + 1.0 / ln), ((i + 1) % m, -1.0 / ln)]
-    };
-    let mut trip = Vec::with_capacity(10 * m);
-    let mut rhs = Vec::with_capacity(m);
-    for i in 0..m {
-        trip.push((i, i, mass[i]));
-        rhs.push(p(i) * mass[i]);
-    }
-    for kk in 0..m {
-        let row = krow(kk);
-        for &(a, va) in &row {
-            for &(b, vb) in &row {
-                if b <= a {
-                    trip.push((a, b, t * va * vb / mass[kk]));
-                }
-            }
-        }
-    }
-    let solver = SpdSolver::new(m, &trip).map_err(|e| FairError::Solve(e.to_string()))?;
-    let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
-    for i in 0..m {
-        let v = hole_loop[i] as usize;
-        let n = normals[v];
-        s[v] += n * n.dot(&(x[i] - s[v]));
-    }
-    Ok(())
 }

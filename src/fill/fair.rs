@@ -36,6 +36,12 @@ pub fn fair_patch(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> 
 /// Energy rows are taken only at vertices interior to the patch mesh (a boundary vertex's
 /// one-sided Laplacian would pull the surface inward).
 pub fn fair_with_data(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool], data_weight: f64) -> Result<usize, FairError> {
+    fair_with_data_weights(positions, faces, free, &vec![data_weight; positions.len()])
+}
+
+/// [`fair_with_data`] with a data weight per vertex: a free vertex with weight `0` is purely
+/// fair (it follows the smooth continuation of its surroundings), one with `1/t` is low-passed.
+pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool], data_weights: &[f64]) -> Result<usize, FairError> {
     let topo = Topology::build(positions.len(), faces)?;
     let (hw, guarded) = cotan_weights(positions, &topo);
     let areas = vertex_areas(positions, &topo);
@@ -110,14 +116,12 @@ pub fn fair_with_data(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool],
             }
         }
     }
-    if data_weight > 0.0 {
-        for v in 0..n {
-            let fi = free_index[v];
-            if fi != u32::MAX {
-                let w = data_weight * areas[v].max(1e-12 * mean_area);
-                triplets.push((fi as usize, fi as usize, w));
-                rhs[fi as usize] += positions[v] * w;
-            }
+    for v in 0..n {
+        let fi = free_index[v];
+        if fi != u32::MAX && data_weights[v] > 0.0 {
+            let w = data_weights[v] * areas[v].max(1e-12 * mean_area);
+            triplets.push((fi as usize, fi as usize, w));
+            rhs[fi as usize] += positions[v] * w;
         }
     }
     let solver = SpdSolver::new(nfree, &triplets).map_err(|e| FairError::Solve(e.to_string()))?;
