@@ -23,13 +23,26 @@ pub fn drift_weight(cutoff_wavelength: f64) -> f64 {
     k.powi(4)
 }
 
+/// An extra least-squares row `weight·|Σ_j c_j·x_j − target|²` over any vertices (free ones
+/// are unknowns, fixed ones read from `x`).
+#[derive(Clone, Debug)]
+pub struct ExtraRow {
+    pub entries: Vec<(u32, f64)>,
+    pub target: Vec3,
+    pub weight: f64,
+}
+
 /// Solves for the free vertices of `sys` (whose weights and areas come from S) and writes them
 /// into `x` (whose fixed entries are the anchors). `delta` and `reference` are per vertex.
+/// `extra` rows join the energy: the hole loop's own Laplacian rows, whose fixed loop vertex
+/// and fixed outer ring meet the fill's first ring there — matching them to a full-ring
+/// target gives tangent continuity across the seam (DESIGN §2.8 pitfall).
 pub fn reconstruct(
     sys: &DirichletSystem,
     delta: &[Vec3],
     reference: &[Vec3],
     mu: f64,
+    extra: &[ExtraRow],
     x: &mut [Vec3],
 ) -> Result<(), SolveError> {
     let n = sys.dim();
@@ -58,6 +71,24 @@ pub fn reconstruct(
         let v = sys.free_vertices[i] as usize;
         trip.push((i, i, mu * sys.areas[i]));
         rhs[i] += reference[v] * (mu * sys.areas[i]);
+    }
+    for row in extra {
+        let mut b = row.target;
+        let mut free_part: Vec<(usize, f64)> = Vec::with_capacity(row.entries.len());
+        for &(v, c) in &row.entries {
+            match sys.row_of[v as usize] {
+                u32::MAX => b -= x[v as usize] * c,
+                r => free_part.push((r as usize, c)),
+            }
+        }
+        for &(j, cj) in &free_part {
+            rhs[j] += b * (cj * row.weight);
+            for &(k, ck) in &free_part {
+                if k <= j {
+                    trip.push((j, k, cj * ck * row.weight));
+                }
+            }
+        }
     }
     let solver = SpdSolver::new(n, &trip)?;
     let sol = solver.solve(&rhs)?;

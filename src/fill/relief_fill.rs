@@ -8,7 +8,7 @@ use std::time::Instant;
 use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
-use super::reconstruct::{bilaplacian_lowpass, drift_weight, reconstruct};
+use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
 
 const DRIFT_CUTOFF_WINDOWS: f64 = 3.0;
 use super::offset::{Domain, offset_domain};
@@ -16,7 +16,7 @@ use super::params::FillParams;
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
 use super::StageTime;
-use crate::geometry::laplacian::{cotan_dirichlet_system, laplacian_coordinates_guarded};
+use crate::geometry::laplacian::{cotan_dirichlet_system, cotan_weights, laplacian_coordinates_guarded, vertex_areas};
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, Vec3};
@@ -103,6 +103,7 @@ pub fn relief_fill(
     for v in nr..nd {
         state[v] = ReliefState::Unknown;
     }
+    // One-sided Laplacians (the loop's, the rim's) are no data (DESIGN §2.5).
     for &v in dom.hole_loop.iter().chain(&dom.rim) {
         state[v as usize] = ReliefState::Invalid;
     }
@@ -142,6 +143,14 @@ pub fn relief_fill(
         for v in nr..nd {
             synth_relief[v] -= low[v];
         }
+        // The loop's relief (the target of the seam rows): the mean of its neighbours', the
+        // surface's on one side and the synthesized on the other.
+        for &l in &dom.hole_loop {
+            let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
+            if !nb.is_empty() {
+                synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
+            }
+        }
     }
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
     let t = Instant::now();
@@ -153,9 +162,31 @@ pub fn relief_fill(
     // a loop that runs between sparse domes would sink the fill to the domes' base.) Near
     // the loop the solution blends from O's anchors to S within ≈ one cut-off length.
     let reference = &s;
+    // Seam rows: each loop vertex's full-ring Laplacian (fixed loop and outer ring, free first
+    // fill ring) should be δS plus its synthesized relief, like any hole vertex's.
+    let seam_rows: Vec<ExtraRow> = {
+        let (hw, _) = cotan_weights(&s, &dom.topology);
+        let areas = vertex_areas(&s, &dom.topology);
+        dom.hole_loop
+            .iter()
+            .filter(|&&l| areas[l as usize] > 0.0)
+            .map(|&l| {
+                let mut entries = vec![(l, 0.0)];
+                for h in dom.topology.outgoing(l) {
+                    let o = dom.topology.opposite(h);
+                    let w = hw[h as usize] + if o == crate::mesh::topology::NONE { 0.0 } else { hw[o as usize] };
+                    entries.push((dom.topology.to(h), -w));
+                    entries[0].1 += w;
+                }
+                let a = areas[l as usize];
+                let target = (delta_s[l as usize] + frames[l as usize].transpose() * synth_relief[l as usize]) * a;
+                ExtraRow { entries, target, weight: 1.0 / a }
+            })
+            .collect()
+    };
     let mut x = dom.positions.clone();
     let mu = drift_weight(DRIFT_CUTOFF_WINDOWS * window);
-    reconstruct(&sys, &delta, reference, mu, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
+    reconstruct(&sys, &delta, reference, mu, &seam_rows, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
     times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
 
     let t = Instant::now();
