@@ -133,6 +133,7 @@ pub fn relief_fill(
     // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
     // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
     // ≈ 0 and passes untouched.
+    let t = Instant::now();
     let mut synth_relief = synth.relief.clone();
     {
         let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
@@ -152,6 +153,7 @@ pub fn relief_fill(
             }
         }
     }
+    times.push(StageTime { stage: "highpass", seconds: t.elapsed().as_secs_f64() });
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
     let t = Instant::now();
     let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();

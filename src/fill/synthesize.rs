@@ -111,21 +111,55 @@ pub fn synthesize(
         .map(|(a, b)| (a as f64 * input.unit, b as f64 * input.unit))
         .collect();
     let ns = offsets.len();
-    let window_of = |v: usize| -> Window {
+    let kq = NonZero::new(k).expect("k ≥ 1");
+    let known_at_start: Vec<bool> = input.state.iter().map(|&s| s == ReliefState::Known).collect();
+    let knn_tree = |p: Vector2<f64>| -> Vec<(u32, f32)> {
+        let res = tree.query(&[p.x, p.y]).nearest_n::<SquaredEuclidean<f64>>(kq).execute();
+        res.iter().map(|r| (r.item as u32, (1.0 / r.distance.max(1e-24)) as f32)).collect()
+    };
+    // k nearest vertices of a (u, v) point: a uniform grid over the unit square (about two
+    // vertices per cell); the 3×3 block of cells around the point is exact whenever the k-th
+    // distance is within the block's inradius, else the tree answers. Same neighbours as the
+    // tree (ties broken by vertex index), several times cheaper for the n² samples per vertex.
+    let grid = UvGrid::new(input.uv);
+    let knn = |p: Vector2<f64>| -> Vec<(u32, f32)> {
+        match grid.nearest(input.uv, [p.x, p.y], k) {
+            Some(best) => best.iter().map(|&(d, u)| (u, (1.0 / d.max(1e-24)) as f32)).collect(),
+            None => knn_tree(p),
+        }
+    };
+    // `complete_only`: an exemplar candidate, abandoned (None) at its first sample that falls
+    // outside D or whose nearest vertex is not known.
+    let window_of = |v: usize, complete_only: bool| -> Option<Window> {
         let c = Vector2::new(input.uv[v][0], input.uv[v][1]);
         let j = &input.jacobians[v];
-        let samples = offsets
-            .iter()
-            .map(|&(a, b)| {
-                let p = c + j * Vector2::new(a, b);
-                if !(0.0..=1.0).contains(&p.x) || !(0.0..=1.0).contains(&p.y) {
-                    return Vec::new();
+        let inside = |p: &Vector2<f64>| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y);
+        if complete_only {
+            // the corners leave D first
+            let h = half as f64 * input.unit;
+            for (a, b) in [(-h, -h), (h, -h), (-h, h), (h, h)] {
+                if !inside(&(c + j * Vector2::new(a, b))) {
+                    return None;
                 }
-                let res = tree.query(&[p.x, p.y]).nearest_n::<SquaredEuclidean<f64>>(NonZero::new(k).expect("k ≥ 1")).execute();
-                res.iter().map(|r| (r.item as u32, (1.0 / r.distance.max(1e-24)) as f32)).collect()
-            })
-            .collect();
-        Window { samples }
+            }
+        }
+        let mut samples = Vec::with_capacity(offsets.len());
+        for &(a, b) in &offsets {
+            let p = c + j * Vector2::new(a, b);
+            if !inside(&p) {
+                if complete_only {
+                    return None;
+                }
+                samples.push(Vec::new());
+                continue;
+            }
+            let found = knn(p);
+            if complete_only && !known_at_start[found[0].0 as usize] {
+                return None;
+            }
+            samples.push(found);
+        }
+        Some(Window { samples })
     };
     let mut relief = input.relief;
     let mut state = input.state;
@@ -160,7 +194,7 @@ pub fn synthesize(
         .into_par_iter()
         .filter(|&v| state[v] == ReliefState::Known)
         .filter_map(|v| {
-            let w = window_of(v);
+            let w = window_of(v, true)?;
             let mut vals = Vec::with_capacity(ns);
             eval(&w, &state, &hs, &ds, &mut vals);
             let all: Option<Vec<Sample>> = vals.into_iter().collect();
@@ -225,7 +259,7 @@ pub fn synthesize(
     };
     let mut sources = vec![u32::MAX; nv];
     let mut evaluations = 0u64;
-    let hole_windows: Vec<Window> = hole_order.par_iter().map(|&v| window_of(v as usize)).collect();
+    let hole_windows: Vec<Window> = hole_order.par_iter().map(|&v| window_of(v as usize, false).expect("incomplete windows are kept")).collect();
     let is_hole_first_ring: Vec<bool> = hole_order
         .iter()
         .map(|&v| input.topo.neighbors(v).iter().any(|&u| state[u as usize] != ReliefState::Unknown))
@@ -291,4 +325,125 @@ pub fn synthesize(
         }
     }
     Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
+}
+
+/// A uniform grid of the (u, v) points over the unit square, for exact small-k nearest
+/// neighbours (see `synthesize`).
+struct UvGrid {
+    n: usize,
+    h: f64,
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl UvGrid {
+    fn new(uv: &[[f64; 2]]) -> UvGrid {
+        let n = ((uv.len() as f64 / 2.0).sqrt().ceil() as usize).clamp(1, 4096);
+        let h = 1.0 / n as f64;
+        let cell = |p: &[f64; 2]| {
+            let (i, j) = ((p[0] / h).floor().clamp(0.0, (n - 1) as f64) as usize, (p[1] / h).floor().clamp(0.0, (n - 1) as f64) as usize);
+            i + n * j
+        };
+        let mut count = vec![0u32; n * n + 1];
+        for p in uv {
+            count[cell(p) + 1] += 1;
+        }
+        for c in 0..n * n {
+            count[c + 1] += count[c];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; uv.len()];
+        for (v, p) in uv.iter().enumerate() {
+            let c = cell(p);
+            items[fill[c] as usize] = v as u32;
+            fill[c] += 1;
+        }
+        UvGrid { n, h, start: count, items }
+    }
+
+    /// The k nearest points by (squared distance, index), or `None` when the 3×3 block cannot
+    /// prove them (too few points in it, or the k-th farther than the block's inradius).
+    fn nearest(&self, uv: &[[f64; 2]], p: [f64; 2], k: usize) -> Option<Vec<(f64, u32)>> {
+        if k == 0 || k > 8 {
+            return None;
+        }
+        let n = self.n as i64;
+        let (ci, cj) = ((p[0] / self.h).floor() as i64, (p[1] / self.h).floor() as i64);
+        let mut best = [(f64::INFINITY, u32::MAX); 8];
+        for j in (cj - 1).max(0)..=(cj + 1).min(n - 1) {
+            for i in (ci - 1).max(0)..=(ci + 1).min(n - 1) {
+                let c = (i + n * j) as usize;
+                for &u in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
+                    let q = uv[u as usize];
+                    let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                    if (d, u) < best[k - 1] {
+                        let mut t = k - 1;
+                        while t > 0 && (d, u) < best[t - 1] {
+                            best[t] = best[t - 1];
+                            t -= 1;
+                        }
+                        best[t] = (d, u);
+                    }
+                }
+            }
+        }
+        // distance from p to the block's boundary (sides at the square's edge hold no points
+        // beyond, so they do not bound)
+        let x0 = (ci - 1) as f64 * self.h;
+        let x1 = (ci + 2) as f64 * self.h;
+        let y0 = (cj - 1) as f64 * self.h;
+        let y1 = (cj + 2) as f64 * self.h;
+        let mut r = f64::INFINITY;
+        if ci - 1 > 0 { r = r.min(p[0] - x0); }
+        if ci + 1 < n - 1 { r = r.min(x1 - p[0]); }
+        if cj - 1 > 0 { r = r.min(p[1] - y0); }
+        if cj + 1 < n - 1 { r = r.min(y1 - p[1]); }
+        (best[k - 1].0 <= r * r).then(|| best[..k].to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::UvGrid;
+
+    /// The grid's k nearest equal a brute-force sort by (squared distance, index) whenever it
+    /// answers, and it answers for most queries on evenly spread points.
+    #[test]
+    fn uv_grid_nearest_matches_brute_force() {
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // a jittered lattice plus a dense cluster and a few duplicates
+        let mut uv: Vec<[f64; 2]> = Vec::new();
+        for j in 0..40 {
+            for i in 0..40 {
+                uv.push([(i as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0, (j as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0]);
+            }
+        }
+        for _ in 0..200 {
+            uv.push([0.3 + 0.01 * rnd(), 0.6 + 0.01 * rnd()]);
+        }
+        uv.push(uv[10]);
+        uv.push([0.0, 1.0]);
+        let grid = UvGrid::new(&uv);
+        let mut answered = 0;
+        for q in 0..2000 {
+            let p = if q % 10 == 0 { uv[q % uv.len()] } else { [rnd(), rnd()] };
+            for k in [1, 3, 5] {
+                let mut brute: Vec<(f64, u32)> = uv
+                    .iter()
+                    .enumerate()
+                    .map(|(i, u)| ((u[0] - p[0]).powi(2) + (u[1] - p[1]).powi(2), i as u32))
+                    .collect();
+                brute.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                if let Some(g) = grid.nearest(&uv, p, k) {
+                    answered += 1;
+                    assert_eq!(g, brute[..k].to_vec(), "query {p:?}, k = {k}");
+                }
+            }
+        }
+        assert!(answered > 5000, "the grid answered only {answered} of 6000 queries");
+    }
 }
