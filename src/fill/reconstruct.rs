@@ -7,10 +7,10 @@
 //!
 //! `Σ_{i∈I} |(Lc·x)_i − A_i·δ_i|² / A_i  +  μ · Σ_{i∈I} A_i·|x_i − r_i|²`
 //!
-//! where `r` is the reference low-pass surface (the coarse fill carried to O's boundary).
+//! where `r` is the reference low-pass surface (the coarse fill S).
 //! A deviation of wavenumber k from the reference is kept with gain `k⁴ / (k⁴ + μ)`: relief at
 //! the pattern scale passes, low frequencies follow the coarse fill. With `μ = k_c⁴` the
-//! cut-off wavelength `2π/k_c` is twice the signature window. At μ = 0 this is exactly the
+//! cut-off wavelength `2π/k_c` is set by the caller (three signature windows). At μ = 0 this is exactly the
 //! thesis' Dirichlet solution (its normal equations). One sparse Cholesky factorization.
 
 use crate::geometry::laplacian::DirichletSystem;
