@@ -238,7 +238,10 @@ pub fn synthesize(
                 cnt += 1;
             }
         }
-        if cnt == 0 { f32::INFINITY } else { sum / cnt as f32 }
+        // A NaN (never expected from finite relief) compares false with everything and would
+        // leave no best candidate: rank it last instead.
+        let d = if cnt == 0 { f32::INFINITY } else { sum / cnt as f32 };
+        if d.is_nan() { f32::INFINITY } else { d }
     };
     let best_of = |cands: &[usize], sig: &[Option<Sample>]| -> usize {
         let mut best = (f32::INFINITY, usize::MAX);
