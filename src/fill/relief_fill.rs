@@ -9,13 +9,6 @@ use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
 use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
-
-/// Cut-off wavelength of the reconstruction's pull toward the coarse fill, in windows.
-const DRIFT_CUTOFF_WINDOWS: f64 = 3.0;
-/// Cut-off wavelength of the high-pass on the synthesized relief, in windows. Measured on the
-/// public cases: 2 windows removed a quarter of the relief's amplitude (detail_ratio_hp
-/// 0.70–0.81), 4 let the bricks sink (drift_ratio 0.52); 3 keeps both.
-const RELIEF_HIGHPASS_WINDOWS: f64 = 3.0;
 use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
 use super::smooth_fill::HolePatch;
@@ -25,6 +18,13 @@ use crate::geometry::laplacian::{cotan_dirichlet_system, cotan_weights, laplacia
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, Vec3};
+
+/// Cut-off wavelength of the reconstruction's pull toward the coarse fill, in windows.
+const DRIFT_CUTOFF_WINDOWS: f64 = 3.0;
+/// Cut-off wavelength of the high-pass on the synthesized relief, in windows. Measured on the
+/// public cases: 2 windows removed a quarter of the relief's amplitude (detail_ratio_hp
+/// 0.70–0.81), 4 let the bricks sink (drift_ratio 0.52); 3 keeps both.
+const RELIEF_HIGHPASS_WINDOWS: f64 = 3.0;
 
 /// What the relief step adds to a hole's report.
 #[derive(Clone, Debug, Default)]
