@@ -12,6 +12,7 @@
 
 pub mod postgres;
 pub mod sqlite;
+mod queries;
 
 use futures::future::BoxFuture;
 

@@ -26,7 +26,7 @@ use futures::future::BoxFuture;
 use sqlx::Row;
 use sqlx::postgres::{PgPool, PgPoolOptions};
 
-use super::sqlite::{COLUMNS, INSERT_JOB};
+use super::queries::{self, COLUMNS, INSERT_JOB};
 use super::*;
 
 /// Migrations for PostgreSQL, embedded at compile time and applied at start.
@@ -78,7 +78,7 @@ impl JobStore for PgStore {
                     return Ok(Insert::Existing(Box::new(row)));
                 }
             }
-            let queued: i64 = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'")
+            let queued: i64 = sqlx::query(queries::COUNT_QUEUED)
                 .fetch_one(&mut *tx)
                 .await?
                 .try_get("n")?;
@@ -87,7 +87,7 @@ impl JobStore for PgStore {
             }
             if j.max_active > 0 {
                 let active: i64 =
-                    sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE owner = $1 AND state IN ('queued', 'running')")
+                    sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
                         .bind(&j.owner)
                         .fetch_one(&mut *tx)
                         .await?
@@ -147,14 +147,14 @@ impl JobStore for PgStore {
 
     fn count_queued(&self) -> BoxFuture<'_, StoreResult<i64>> {
         Box::pin(async move {
-            let r = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'").fetch_one(&self.pool).await?;
+            let r = sqlx::query(queries::COUNT_QUEUED).fetch_one(&self.pool).await?;
             Ok(r.try_get::<i64, _>("n")?)
         })
     }
 
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>> {
         Box::pin(async move {
-            let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state").fetch_all(&self.pool).await?;
+            let rows = sqlx::query(queries::COUNT_BY_STATE).fetch_all(&self.pool).await?;
             rows.iter().map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?))).collect()
         })
     }
@@ -199,8 +199,7 @@ impl JobStore for PgStore {
     ) -> BoxFuture<'a, StoreResult<Heartbeat>> {
         Box::pin(async move {
             let row = sqlx::query(
-                "UPDATE jobs SET lease_expires_at = $1 + $4, stage = COALESCE($5, stage), progress = $6, updated_at = $1 \
-                 WHERE id = $2 AND attempt = $3 AND state = 'running' RETURNING cancel_requested_at",
+                queries::HEARTBEAT,
             )
             .bind(now)
             .bind(id)
@@ -220,7 +219,7 @@ impl JobStore for PgStore {
 
     fn set_input_summary<'a>(&'a self, id: &'a str, attempt: i64, summary: &'a str) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
-            sqlx::query("UPDATE jobs SET input_summary = $3 WHERE id = $1 AND attempt = $2 AND state = 'running'")
+            sqlx::query(queries::SET_INPUT_SUMMARY)
                 .bind(id)
                 .bind(attempt)
                 .bind(summary)
@@ -242,10 +241,7 @@ impl JobStore for PgStore {
             let r = match how {
                 Finish::Succeeded { result_key, result_format, result_bytes, report, stage_seconds } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'succeeded', result_key = $5, result_format = $6, result_bytes = $7, \
-                         report = $8, stage_seconds = $9, progress = 1.0, stage = NULL, lease_owner = NULL, \
-                         lease_expires_at = NULL, finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL",
+                        queries::FINISH_SUCCEEDED,
                     )
                     .bind(now)
                     .bind(id)
@@ -261,9 +257,7 @@ impl JobStore for PgStore {
                 }
                 Finish::Failed { error } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'failed', error = $5, lease_owner = NULL, lease_expires_at = NULL, \
-                         finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_FAILED,
                     )
                     .bind(now)
                     .bind(id)
@@ -275,12 +269,7 @@ impl JobStore for PgStore {
                 }
                 Finish::Retry { error, run_at } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = CASE WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-                         error = $5, run_at = $6, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, \
-                         stage = NULL, progress = 0, \
-                         finished_at = CASE WHEN attempt >= max_attempts THEN $1 ELSE NULL END, \
-                         expires_at = CASE WHEN attempt >= max_attempts THEN $1 + $4 ELSE NULL END \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_RETRY,
                     )
                     .bind(now)
                     .bind(id)
@@ -293,9 +282,7 @@ impl JobStore for PgStore {
                 }
                 Finish::Canceled => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'canceled', lease_owner = NULL, lease_expires_at = NULL, \
-                         finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_CANCELED,
                     )
                     .bind(now)
                     .bind(id)
@@ -306,9 +293,7 @@ impl JobStore for PgStore {
                 }
                 Finish::Release => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'queued', attempt = attempt - 1, lease_owner = NULL, \
-                         lease_expires_at = NULL, run_at = $1, updated_at = $1, stage = NULL, progress = 0 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL",
+                        queries::FINISH_RELEASE,
                     )
                     .bind(now)
                     .bind(id)
@@ -324,12 +309,7 @@ impl JobStore for PgStore {
     fn request_cancel<'a>(&'a self, id: &'a str, now: i64, ttl_ms: i64) -> BoxFuture<'a, StoreResult<Cancel>> {
         Box::pin(async move {
             let row = sqlx::query(
-                "UPDATE jobs SET \
-                   state = CASE WHEN state = 'queued' THEN 'canceled' ELSE state END, \
-                   finished_at = CASE WHEN state = 'queued' THEN $1 ELSE finished_at END, \
-                   expires_at = CASE WHEN state = 'queued' THEN $1 + $3 ELSE expires_at END, \
-                   cancel_requested_at = COALESCE(cancel_requested_at, $1), updated_at = $1 \
-                 WHERE id = $2 AND state IN ('queued', 'running') RETURNING state",
+                queries::REQUEST_CANCEL,
             )
             .bind(now)
             .bind(id)
@@ -351,15 +331,7 @@ impl JobStore for PgStore {
     fn reap<'a>(&'a self, now: i64, ttl_ms: i64, error: &'a str) -> BoxFuture<'a, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
             let rows = sqlx::query(
-                "UPDATE jobs SET \
-                   state = CASE WHEN cancel_requested_at IS NOT NULL THEN 'canceled' \
-                                WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-                   error = CASE WHEN cancel_requested_at IS NULL AND attempt >= max_attempts THEN $3 ELSE error END, \
-                   finished_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 ELSE NULL END, \
-                   expires_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 + $2 ELSE NULL END, \
-                   run_at = $1, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, stage = NULL, progress = 0 \
-                 WHERE state = 'running' AND lease_expires_at < $1 \
-                 RETURNING id, state",
+                queries::REAP,
             )
             .bind(now)
             .bind(ttl_ms)
@@ -382,8 +354,7 @@ impl JobStore for PgStore {
     fn expired(&self, now: i64, limit: i64) -> BoxFuture<'_, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
             let rows = sqlx::query(
-                "SELECT id, state FROM jobs WHERE expires_at < $1 AND purged_at IS NULL \
-                 AND state IN ('succeeded', 'failed', 'canceled') ORDER BY expires_at LIMIT $2",
+                queries::EXPIRED,
             )
             .bind(now)
             .bind(limit)
@@ -396,7 +367,7 @@ impl JobStore for PgStore {
     fn mark_purged<'a>(&'a self, id: &'a str, now: i64) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
             sqlx::query(
-                "UPDATE jobs SET purged_at = $1, updated_at = $1 WHERE id = $2 AND state IN ('succeeded', 'failed', 'canceled')",
+                queries::MARK_PURGED,
             )
             .bind(now)
             .bind(id)

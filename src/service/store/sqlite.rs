@@ -14,15 +14,12 @@ use futures::future::BoxFuture;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
 
+use super::queries::{self, COLUMNS, INSERT_JOB};
 use super::*;
 
 /// Migrations for SQLite, embedded at compile time and applied at start.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/sqlite");
 
-pub(crate) const COLUMNS: &str = "id, state, stage, progress, attempt, max_attempts, run_at, lease_owner, lease_expires_at, \
-    cancel_requested_at, params, input_key, input_name, input_format, input_bytes, input_summary, report, \
-    stage_seconds, result_key, result_format, result_bytes, error, created_at, updated_at, started_at, \
-    finished_at, expires_at, purged_at, owner, idempotency_key, request_fingerprint";
 
 pub struct SqliteStore {
     writer: SqlitePool,
@@ -53,10 +50,6 @@ impl SqliteStore {
     }
 }
 
-/// The insert of a new queued job (shared with the PostgreSQL store).
-pub(crate) const INSERT_JOB: &str = "INSERT INTO jobs (id, state, progress, attempt, max_attempts, run_at, params, \
-    input_key, input_name, input_format, input_bytes, input_summary, created_at, updated_at, owner, idempotency_key, \
-    request_fingerprint) VALUES ($1, 'queued', 0, 0, $2, $3, $4, $5, $6, $7, $8, $9, $3, $3, $10, $11, $12)";
 
 fn sql(s: String) -> sqlx::AssertSqlSafe<String> {
     sqlx::AssertSqlSafe(s)
@@ -85,7 +78,7 @@ impl JobStore for SqliteStore {
                     return Ok(Insert::Existing(Box::new(row)));
                 }
             }
-            let queued: i64 = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'")
+            let queued: i64 = sqlx::query(queries::COUNT_QUEUED)
                 .fetch_one(&mut *tx)
                 .await?
                 .try_get("n")?;
@@ -94,7 +87,7 @@ impl JobStore for SqliteStore {
             }
             if j.max_active > 0 {
                 let active: i64 =
-                    sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE owner = $1 AND state IN ('queued', 'running')")
+                    sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
                         .bind(&j.owner)
                         .fetch_one(&mut *tx)
                         .await?
@@ -154,14 +147,14 @@ impl JobStore for SqliteStore {
 
     fn count_queued(&self) -> BoxFuture<'_, StoreResult<i64>> {
         Box::pin(async move {
-            let r = sqlx::query("SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'").fetch_one(&self.reader).await?;
+            let r = sqlx::query(queries::COUNT_QUEUED).fetch_one(&self.reader).await?;
             Ok(r.try_get::<i64, _>("n")?)
         })
     }
 
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>> {
         Box::pin(async move {
-            let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state").fetch_all(&self.reader).await?;
+            let rows = sqlx::query(queries::COUNT_BY_STATE).fetch_all(&self.reader).await?;
             rows.iter().map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?))).collect()
         })
     }
@@ -205,8 +198,7 @@ impl JobStore for SqliteStore {
     ) -> BoxFuture<'a, StoreResult<Heartbeat>> {
         Box::pin(async move {
             let row = sqlx::query(
-                "UPDATE jobs SET lease_expires_at = $1 + $4, stage = COALESCE($5, stage), progress = $6, updated_at = $1 \
-                 WHERE id = $2 AND attempt = $3 AND state = 'running' RETURNING cancel_requested_at",
+                queries::HEARTBEAT,
             )
             .bind(now)
             .bind(id)
@@ -226,7 +218,7 @@ impl JobStore for SqliteStore {
 
     fn set_input_summary<'a>(&'a self, id: &'a str, attempt: i64, summary: &'a str) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
-            sqlx::query("UPDATE jobs SET input_summary = $3 WHERE id = $1 AND attempt = $2 AND state = 'running'")
+            sqlx::query(queries::SET_INPUT_SUMMARY)
                 .bind(id)
                 .bind(attempt)
                 .bind(summary)
@@ -248,10 +240,7 @@ impl JobStore for SqliteStore {
             let r = match how {
                 Finish::Succeeded { result_key, result_format, result_bytes, report, stage_seconds } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'succeeded', result_key = $5, result_format = $6, result_bytes = $7, \
-                         report = $8, stage_seconds = $9, progress = 1.0, stage = NULL, lease_owner = NULL, \
-                         lease_expires_at = NULL, finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL",
+                        queries::FINISH_SUCCEEDED,
                     )
                     .bind(now)
                     .bind(id)
@@ -267,9 +256,7 @@ impl JobStore for SqliteStore {
                 }
                 Finish::Failed { error } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'failed', error = $5, lease_owner = NULL, lease_expires_at = NULL, \
-                         finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_FAILED,
                     )
                     .bind(now)
                     .bind(id)
@@ -281,12 +268,7 @@ impl JobStore for SqliteStore {
                 }
                 Finish::Retry { error, run_at } => {
                     sqlx::query(
-                        "UPDATE jobs SET state = CASE WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-                         error = $5, run_at = $6, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, \
-                         stage = NULL, progress = 0, \
-                         finished_at = CASE WHEN attempt >= max_attempts THEN $1 ELSE NULL END, \
-                         expires_at = CASE WHEN attempt >= max_attempts THEN $1 + $4 ELSE NULL END \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_RETRY,
                     )
                     .bind(now)
                     .bind(id)
@@ -299,9 +281,7 @@ impl JobStore for SqliteStore {
                 }
                 Finish::Canceled => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'canceled', lease_owner = NULL, lease_expires_at = NULL, \
-                         finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running'",
+                        queries::FINISH_CANCELED,
                     )
                     .bind(now)
                     .bind(id)
@@ -312,9 +292,7 @@ impl JobStore for SqliteStore {
                 }
                 Finish::Release => {
                     sqlx::query(
-                        "UPDATE jobs SET state = 'queued', attempt = attempt - 1, lease_owner = NULL, \
-                         lease_expires_at = NULL, run_at = $1, updated_at = $1, stage = NULL, progress = 0 \
-                         WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL",
+                        queries::FINISH_RELEASE,
                     )
                     .bind(now)
                     .bind(id)
@@ -330,12 +308,7 @@ impl JobStore for SqliteStore {
     fn request_cancel<'a>(&'a self, id: &'a str, now: i64, ttl_ms: i64) -> BoxFuture<'a, StoreResult<Cancel>> {
         Box::pin(async move {
             let row = sqlx::query(
-                "UPDATE jobs SET \
-                   state = CASE WHEN state = 'queued' THEN 'canceled' ELSE state END, \
-                   finished_at = CASE WHEN state = 'queued' THEN $1 ELSE finished_at END, \
-                   expires_at = CASE WHEN state = 'queued' THEN $1 + $3 ELSE expires_at END, \
-                   cancel_requested_at = COALESCE(cancel_requested_at, $1), updated_at = $1 \
-                 WHERE id = $2 AND state IN ('queued', 'running') RETURNING state",
+                queries::REQUEST_CANCEL,
             )
             .bind(now)
             .bind(id)
@@ -357,15 +330,7 @@ impl JobStore for SqliteStore {
     fn reap<'a>(&'a self, now: i64, ttl_ms: i64, error: &'a str) -> BoxFuture<'a, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
             let rows = sqlx::query(
-                "UPDATE jobs SET \
-                   state = CASE WHEN cancel_requested_at IS NOT NULL THEN 'canceled' \
-                                WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-                   error = CASE WHEN cancel_requested_at IS NULL AND attempt >= max_attempts THEN $3 ELSE error END, \
-                   finished_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 ELSE NULL END, \
-                   expires_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 + $2 ELSE NULL END, \
-                   run_at = $1, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, stage = NULL, progress = 0 \
-                 WHERE state = 'running' AND lease_expires_at < $1 \
-                 RETURNING id, state",
+                queries::REAP,
             )
             .bind(now)
             .bind(ttl_ms)
@@ -388,8 +353,7 @@ impl JobStore for SqliteStore {
     fn expired(&self, now: i64, limit: i64) -> BoxFuture<'_, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
             let rows = sqlx::query(
-                "SELECT id, state FROM jobs WHERE expires_at < $1 AND purged_at IS NULL \
-                 AND state IN ('succeeded', 'failed', 'canceled') ORDER BY expires_at LIMIT $2",
+                queries::EXPIRED,
             )
             .bind(now)
             .bind(limit)
@@ -402,7 +366,7 @@ impl JobStore for SqliteStore {
     fn mark_purged<'a>(&'a self, id: &'a str, now: i64) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
             sqlx::query(
-                "UPDATE jobs SET purged_at = $1, updated_at = $1 WHERE id = $2 AND state IN ('succeeded', 'failed', 'canceled')",
+                queries::MARK_PURGED,
             )
             .bind(now)
             .bind(id)
