@@ -156,7 +156,7 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     let topo = &input.topology;
     let mut warnings = input.warnings.clone();
     let mut loops = boundary_loops(mesh, topo);
-    classify_outer(&mut loops, mesh.area(), DEFAULT_OUTER_AREA_FRACTION);
+    classify_outer(&mut loops, input.area, DEFAULT_OUTER_AREA_FRACTION);
     for (i, l) in loops.iter().enumerate() {
         if l.outer {
             warnings.push(format!("loop {i} ({} edges) is an outer boundary and is left open", l.boundary_edges));
@@ -212,7 +212,11 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     ctl.progress(Stage::Assemble, 1.0);
     let holes_s = t_holes.elapsed().as_secs_f64();
     let t_assemble = Instant::now();
-    let mut out = mesh.clone();
+    // One copy of the input, with room for what the holes add (a clone would copy it again
+    // when the appended vertices outgrow its capacity).
+    let added_vertices: usize = patches.iter().flatten().map(|p| p.0.new_positions.len()).sum();
+    let added_faces: usize = patches.iter().flatten().map(|p| p.0.faces.len()).sum();
+    let mut out = Mesh::with_capacity_from(mesh, added_vertices, added_faces);
     let mut holes = Vec::with_capacity(selected.len());
     let mut intermediates = Vec::new();
     let mut failed = Vec::new();

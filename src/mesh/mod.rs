@@ -93,6 +93,25 @@ impl Mesh {
         (b - a).cross(&(c - a))
     }
 
+    /// A copy of `mesh` whose vertex, property and face storage has room for `extra_vertices`
+    /// and `extra_faces` more.
+    pub fn with_capacity_from(mesh: &Mesh, extra_vertices: usize, extra_faces: usize) -> Mesh {
+        let mut positions = Vec::with_capacity(mesh.positions.len() + extra_vertices);
+        positions.extend_from_slice(&mesh.positions);
+        let mut faces = Vec::with_capacity(mesh.faces.len() + extra_faces);
+        faces.extend_from_slice(&mesh.faces);
+        let vertex_props = mesh
+            .vertex_props
+            .iter()
+            .map(|p| {
+                let mut values = Vec::with_capacity(p.values.len() + extra_vertices);
+                values.extend_from_slice(&p.values);
+                VertexProperty { name: p.name.clone(), kind: p.kind, values }
+            })
+            .collect();
+        Mesh { positions, faces, vertex_props }
+    }
+
     /// Total surface area.
     pub fn area(&self) -> f64 {
         (0..self.faces.len()).map(|f| 0.5 * self.face_normal_scaled(f).norm()).sum()

@@ -72,43 +72,57 @@ impl Topology {
         let out = OutgoingLists::new(vertex_count, faces);
         let nhe = faces.len() * 3;
         let mut opposite = vec![NONE; nhe];
-        for h in 0..nhe {
-            let (a, b) = he_ends(faces, h);
-            // Undirected edge incidence: directed a→b in a's list, b→a in b's list.
-            let mut same = 0usize;
-            let mut twin = NONE;
-            let mut twins = 0usize;
-            for &g in out.of(a) {
-                if he_ends(faces, g as usize).1 == b {
-                    same += 1;
-                    if g as usize != h && twin == NONE {
-                        twin = g;
+        // Vertex by vertex, each outgoing half-edge a→b is matched against a's own targets
+        // (a second a→b is an orientation clash or a third face) and b's (the twin b→a). The
+        // targets lie next to the half-edges, so the scans stay in cache: O(Σ valence²) small
+        // contiguous compares instead of random face lookups.
+        for a in 0..vertex_count as u32 {
+            let (hs_a, ts_a) = out.of(a);
+            for (k, &h) in hs_a.iter().enumerate() {
+                if opposite[h as usize] != NONE {
+                    // matched from its twin's side, where the same counts were checked
+                    continue;
+                }
+                let b = ts_a[k];
+                let mut same = 0usize;
+                let mut twin = NONE;
+                for (j, &t) in ts_a.iter().enumerate() {
+                    if t == b {
+                        same += 1;
+                        if j != k && twin == NONE {
+                            twin = hs_a[j];
+                        }
                     }
                 }
-            }
-            let mut opp = NONE;
-            for &g in out.of(b) {
-                if he_ends(faces, g as usize).1 == a {
-                    twins += 1;
-                    opp = g;
+                let (hs_b, ts_b) = out.of(b);
+                let mut opp = NONE;
+                let mut twins = 0usize;
+                for (j, &t) in ts_b.iter().enumerate() {
+                    if t == a {
+                        twins += 1;
+                        opp = hs_b[j];
+                    }
+                }
+                if same + twins > 2 {
+                    return Err(TopologyError::NonManifoldEdge { a: a.min(b), b: a.max(b), faces: same + twins });
+                }
+                if same == 2 {
+                    return Err(TopologyError::InconsistentOrientation {
+                        a,
+                        b,
+                        f1: (h / 3).min(twin / 3) as usize,
+                        f2: (h / 3).max(twin / 3) as usize,
+                    });
+                }
+                opposite[h as usize] = opp;
+                if opp != NONE {
+                    opposite[opp as usize] = h;
                 }
             }
-            if same + twins > 2 {
-                return Err(TopologyError::NonManifoldEdge { a: a.min(b), b: a.max(b), faces: same + twins });
-            }
-            if same == 2 {
-                return Err(TopologyError::InconsistentOrientation {
-                    a,
-                    b,
-                    f1: h / 3,
-                    f2: twin as usize / 3,
-                });
-            }
-            opposite[h] = opp;
         }
         let mut vertex_he = vec![NONE; vertex_count];
         for v in 0..vertex_count as u32 {
-            let list = out.of(v);
+            let list = out.of(v).0;
             if list.is_empty() {
                 continue;
             }
@@ -269,7 +283,10 @@ fn he_ends(faces: &[[u32; 3]], h: usize) -> (u32, u32) {
 /// Outgoing half-edges per vertex in CSR form (counting sort over half-edge origins).
 struct OutgoingLists {
     offsets: Vec<u32>,
+    /// Outgoing half-edges, grouped by start vertex.
     items: Vec<u32>,
+    /// End vertex of each entry of `items`.
+    targets: Vec<u32>,
 }
 
 impl OutgoingLists {
@@ -285,16 +302,21 @@ impl OutgoingLists {
         }
         let mut fill = offsets.clone();
         let mut items = vec![0u32; faces.len() * 3];
+        let mut targets = vec![0u32; faces.len() * 3];
         for (fi, f) in faces.iter().enumerate() {
             for (i, &v) in f.iter().enumerate() {
-                items[fill[v as usize] as usize] = (3 * fi + i) as u32;
+                let slot = fill[v as usize] as usize;
+                items[slot] = (3 * fi + i) as u32;
+                targets[slot] = f[(i + 1) % 3];
                 fill[v as usize] += 1;
             }
         }
-        OutgoingLists { offsets, items }
+        OutgoingLists { offsets, items, targets }
     }
-    fn of(&self, v: u32) -> &[u32] {
-        &self.items[self.offsets[v as usize] as usize..self.offsets[v as usize + 1] as usize]
+    /// The outgoing half-edges of `v` and their end vertices.
+    fn of(&self, v: u32) -> (&[u32], &[u32]) {
+        let r = self.offsets[v as usize] as usize..self.offsets[v as usize + 1] as usize;
+        (&self.items[r.clone()], &self.targets[r])
     }
 }
 
