@@ -896,6 +896,11 @@ components:
           type: string
           enum: [fast, exact]
           default: fast
+        order:
+          type: string
+          description: Synthesis visiting order. `context` (most known context first) or `spiral` (rings from the boundary inward, as in the thesis).
+          enum: [context, spiral]
+          default: context
         output:
           type: object
           additionalProperties: false
@@ -936,6 +941,7 @@ components:
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
+          order: context
           output: {format: null, binary: true}
           debug_intermediates: false
         input:
@@ -982,6 +988,7 @@ components:
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
+          order: context
           output: {format: null, binary: true}
           debug_intermediates: false
         input:

@@ -147,6 +147,20 @@ pub enum Search {
     Exact,
 }
 
+/// The order in which hole vertices are synthesized (DESIGN §2.7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Order {
+    /// Most known context first: the next vertex is the one whose window has the most samples
+    /// on known relief. Default: on 21 holes (the public patterned cases plus two more holes
+    /// cut from each truth) it raised the mean pattern score from 0.74 to 0.79 of the ceiling
+    /// and ended a near-flat fill on one random-domes hole (closing note of the relief issue).
+    #[default]
+    Context,
+    /// Breadth-first rings from the loop inward (the thesis' spiral).
+    Spiral,
+}
+
 /// Output file options.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -174,6 +188,7 @@ pub struct FillParams {
     pub smoothing: Smoothing,
     pub signature: Signature,
     pub search: Search,
+    pub order: Order,
     pub output: Output,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,

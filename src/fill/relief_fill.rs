@@ -121,7 +121,7 @@ pub fn relief_fill(
     let mut signature = params.signature.clone();
     let synth = loop {
         let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), unit };
-        match synthesize(input, &signature, params.search, &order, canceled) {
+        match synthesize(input, &signature, params.search, params.order, &order, canceled) {
             Err(SynthesisError::NoExemplar(n)) if n > 3 => {
                 signature.size = n - 2;
                 patch.warnings.push(format!(

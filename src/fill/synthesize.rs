@@ -5,8 +5,9 @@
 //! (u, v) square through the local Jacobian of the parameterization. Each sample interpolates
 //! its k nearest vertices in (u, v) with inverse-squared-distance weights, averaging the
 //! signed magnitude H = ±|R| (sign of the normal component) and the unit direction (flipped
-//! to the normal side) separately. Hole vertices are visited from the boundary inward; each
-//! copies the relief of the exemplar whose signature is nearest over the samples known so far.
+//! to the normal side) separately. Hole vertices are visited most-known-context first (or in
+//! the thesis' rings from the boundary inward, `Order::Spiral`); each copies the relief of the
+//! exemplar whose signature is nearest over the samples known so far.
 //!
 //! Search: `Exact` compares every exemplar (the thesis' brute force, parallel over exemplars).
 //! `Fast` compares every exemplar only for the first ring of hole vertices (whose windows are
@@ -21,7 +22,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Matrix2, Vector2};
 use rayon::prelude::*;
 
-use super::params::{Metric, Search, Signature};
+use super::params::{Metric, Order, Search, Signature};
 use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
 
@@ -96,6 +97,7 @@ pub fn synthesize(
     input: SynthesisInput<'_>,
     params: &Signature,
     search: Search,
+    order: Order,
     hole_order: &[u32],
     canceled: &(dyn Fn() -> bool + Sync),
 ) -> Result<Synthesis, SynthesisError> {
@@ -281,9 +283,14 @@ pub fn synthesize(
         Some(r.item as usize)
     };
     let exemplar_index_of = |v: u32| -> Option<usize> { ex_vertex.binary_search(&v).ok() };
+    let visit: Vec<usize> = match order {
+        Order::Context => most_context_first(&hole_windows, hole_order, &state, nv),
+        Order::Spiral => (0..hole_order.len()).collect(),
+    };
     for pass in 0..2 {
-        for (oi, &v) in hole_order.iter().enumerate() {
-            if oi % 64 == 0 && canceled() {
+        for (step, &oi) in visit.iter().enumerate() {
+            let v = hole_order[oi];
+            if step % 64 == 0 && canceled() {
                 return Err(SynthesisError::Canceled);
             }
             eval(&hole_windows[oi], &state, &hs, &ds, &mut sig);
@@ -328,6 +335,58 @@ pub fn synthesize(
         }
     }
     Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
+}
+
+/// Visiting order by most known context first: the next hole vertex is the one whose window
+/// has the most samples on known relief (ties: the earlier in `hole_order`). Whether a sample
+/// is known depends only on which vertices were visited, not on what they copied, so the
+/// order is fixed before synthesis.
+fn most_context_first(windows: &[Window], hole_order: &[u32], state: &[ReliefState], nv: usize) -> Vec<usize> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    // for each vertex, the windows (with multiplicity) whose sample it is the nearest of
+    let mut refs_start = vec![0u32; nv + 1];
+    for w in windows {
+        for smp in &w.samples {
+            if let Some(&(u, _)) = smp.first() {
+                refs_start[u as usize + 1] += 1;
+            }
+        }
+    }
+    for i in 0..nv {
+        refs_start[i + 1] += refs_start[i];
+    }
+    let mut fill = refs_start.clone();
+    let mut refs = vec![0u32; refs_start[nv] as usize];
+    let mut count = vec![0u32; windows.len()];
+    for (oi, w) in windows.iter().enumerate() {
+        for smp in &w.samples {
+            if let Some(&(u, _)) = smp.first() {
+                refs[fill[u as usize] as usize] = oi as u32;
+                fill[u as usize] += 1;
+                count[oi] += (state[u as usize] == ReliefState::Known) as u32;
+            }
+        }
+    }
+    let mut heap: BinaryHeap<(u32, Reverse<usize>)> = (0..windows.len()).map(|oi| (count[oi], Reverse(oi))).collect();
+    let mut done = vec![false; windows.len()];
+    let mut order = Vec::with_capacity(windows.len());
+    while let Some((c, Reverse(oi))) = heap.pop() {
+        if done[oi] || c != count[oi] {
+            continue;
+        }
+        done[oi] = true;
+        order.push(oi);
+        let v = hole_order[oi] as usize;
+        for &r in &refs[refs_start[v] as usize..refs_start[v + 1] as usize] {
+            let r = r as usize;
+            if !done[r] {
+                count[r] += 1;
+                heap.push((count[r], Reverse(r)));
+            }
+        }
+    }
+    order
 }
 
 /// A uniform grid of the (u, v) points over the unit square, for exact small-k nearest
@@ -407,7 +466,24 @@ impl UvGrid {
 
 #[cfg(test)]
 mod tests {
-    use super::UvGrid;
+    use super::{ReliefState, UvGrid, Window, most_context_first};
+
+    /// The vertex with the most known samples goes first, ties go to the earlier one in the
+    /// ring order, and visiting a vertex makes it known context for the windows that sample it.
+    #[test]
+    fn most_context_first_follows_the_known_samples() {
+        use ReliefState::{Known, Unknown};
+        let state = [Known, Known, Unknown, Unknown, Unknown];
+        let w = |vs: &[u32]| Window { samples: vs.iter().map(|&v| vec![(v, 1.0f32)]).collect() };
+        // ring order: vertices 2, 3, 4
+        let windows = [w(&[3, 4]), w(&[0, 2]), w(&[0, 1])];
+        let order = most_context_first(&windows, &[2, 3, 4], &state, 5);
+        // 4 has two known samples; then 2 (one, via 4) ties with 3 (one) and is earlier; then 3
+        assert_eq!(order, vec![2, 0, 1]);
+        // with nothing known the ring order stands
+        let none = [Unknown; 5];
+        assert_eq!(most_context_first(&windows, &[2, 3, 4], &none, 5), vec![0, 1, 2]);
+    }
 
     /// The grid's k nearest equal a brute-force sort by (squared distance, index) whenever it
     /// answers, and it answers for most queries on evenly spread points.
