@@ -898,9 +898,9 @@ components:
           default: fast
         order:
           type: string
-          description: Synthesis visiting order. `context` (most known context first) or `spiral` (rings from the boundary inward, as in the thesis).
-          enum: [context, spiral]
-          default: context
+          description: Synthesis visiting order. `spiral` (rings from the boundary inward, as in the thesis) or `context` (most known context first).
+          enum: [spiral, context]
+          default: spiral
         output:
           type: object
           additionalProperties: false
@@ -941,7 +941,7 @@ components:
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
-          order: context
+          order: spiral
           output: {format: null, binary: true}
           debug_intermediates: false
         input:
@@ -988,7 +988,7 @@ components:
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 11, k: 3, metric: mixed, weight: 0.5}
           search: fast
-          order: context
+          order: spiral
           output: {format: null, binary: true}
           debug_intermediates: false
         input:

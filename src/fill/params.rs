@@ -151,14 +151,17 @@ pub enum Search {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Order {
-    /// Most known context first: the next vertex is the one whose window has the most samples
-    /// on known relief. Default: on 21 holes (the public patterned cases plus two more holes
-    /// cut from each truth) it raised the mean pattern score from 0.74 to 0.79 of the ceiling
-    /// and ended a near-flat fill on one random-domes hole (closing note of the relief issue).
+    /// Breadth-first rings from the loop inward (the thesis' spiral). Default: `context` was
+    /// not better across the board (closing note of the relief issue, session 3).
     #[default]
-    Context,
-    /// Breadth-first rings from the loop inward (the thesis' spiral).
     Spiral,
+    /// Most known context first: the next vertex is the one whose window has the most samples
+    /// on known relief. With fast search, on 21 holes (the public patterned cases plus two
+    /// more cut from each truth) it raised the mean pattern ratio from 0.735 to 0.793 and ended
+    /// a near-flat fill on one random-domes hole, but with exact search it lowered voronoi and
+    /// random-domes, and it sank the bunny scan's fill (drift_rms 0.93 → 1.06, its smooth fill
+    /// 0.84).
+    Context,
 }
 
 /// Output file options.

@@ -5,9 +5,9 @@
 //! (u, v) square through the local Jacobian of the parameterization. Each sample interpolates
 //! its k nearest vertices in (u, v) with inverse-squared-distance weights, averaging the
 //! signed magnitude H = ±|R| (sign of the normal component) and the unit direction (flipped
-//! to the normal side) separately. Hole vertices are visited most-known-context first (or in
-//! the thesis' rings from the boundary inward, `Order::Spiral`); each copies the relief of the
-//! exemplar whose signature is nearest over the samples known so far.
+//! to the normal side) separately. Hole vertices are visited in the thesis' rings from the
+//! boundary inward (or most-known-context first, `Order::Context`); each copies the relief of
+//! the exemplar whose signature is nearest over the samples known so far.
 //!
 //! Search: `Exact` compares every exemplar (the thesis' brute force, parallel over exemplars).
 //! `Fast` compares every exemplar only for the first ring of hole vertices (whose windows are
