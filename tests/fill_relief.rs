@@ -34,9 +34,12 @@ fn surface(h: fn(f64, f64) -> f64) -> (Mesh, Mesh) {
 }
 
 fn fill(input: &Mesh, mode: Mode, search: Search) -> FillOutcome {
+    fill_with(input, &FillParams { mode, search, ..FillParams::default() })
+}
+
+fn fill_with(input: &Mesh, params: &FillParams) -> FillOutcome {
     let prepared = prepare(input.clone()).expect("valid mesh");
-    let params = FillParams { mode, search, ..FillParams::default() };
-    fill_holes(&prepared, &params, &NoControl).expect("fill succeeds")
+    fill_holes(&prepared, params, &NoControl).expect("fill succeeds")
 }
 
 /// (RMS of the fill's centred relief, RMS of the truth's at the same points, correlation),
@@ -120,4 +123,25 @@ fn relief_output_is_identical_with_1_and_4_threads() {
     assert_eq!(a.mesh.faces, b.mesh.faces);
     let bits = |m: &Mesh| m.positions.iter().map(|p| p.map(f64::to_bits)).collect::<Vec<_>>();
     assert_eq!(bits(&a.mesh), bits(&b.mesh));
+}
+
+/// The synthesis options (most-known-context order, histogram term) still continue the domes.
+#[test]
+fn synthesis_options_continue_the_domes() {
+    use meshmend::fill::params::{Order, Signature};
+    let (_t, input) = surface(domes);
+    let smooth = fill(&input, Mode::Smooth, Search::Fast);
+    let (_, _, s_corr) = relief_stats(&input, &smooth.mesh, domes);
+    let options = [
+        FillParams { order: Order::Context, ..FillParams::default() },
+        FillParams { signature: Signature { histogram: 1.0, ..Signature::default() }, ..FillParams::default() },
+    ];
+    for params in options {
+        let out = fill_with(&input, &params);
+        check_closed_and_untouched(&input, &out.mesh);
+        let (rms, truth_rms, corr) = relief_stats(&input, &out.mesh, domes);
+        eprintln!("order {:?}, histogram {}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram);
+        assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
+        assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
+    }
 }

@@ -128,11 +128,18 @@ pub struct Signature {
     pub metric: Metric,
     /// Weight w of the normal term in the mixed metric, in [0, 1].
     pub weight: f64,
+    /// Strength λ ≥ 0 of the histogram term, which penalizes candidates whose relief value
+    /// the hole already holds more of than the exemplars do (0 = off, the default). At λ = 1,
+    /// on 21 holes of the public patterned cases it raised the mean detail_ratio_hp from 0.78
+    /// to 0.85 and the mean pattern ratio from 0.735 to 0.782, and ended a flat fill on a
+    /// random-domes hole; but it made relief cost shape on the scans (drift_rms bunny 0.93 →
+    /// 1.02, dragon 0.17 → 0.24, their smooth fills 0.84 and 0.11), so it is not the default.
+    pub histogram: f64,
 }
 
 impl Default for Signature {
     fn default() -> Self {
-        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5 }
+        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.0 }
     }
 }
 
@@ -241,6 +248,9 @@ impl FillParams {
         }
         if !(0.0..=1.0).contains(&g.weight) {
             return bad("signature.weight", format!("must be in [0, 1], got {}", g.weight));
+        }
+        if !(0.0..=10.0).contains(&g.histogram) {
+            return bad("signature.histogram", format!("must be in [0, 10], got {}", g.histogram));
         }
         match &self.holes {
             HoleSelection::Near(near) => {

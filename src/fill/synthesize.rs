@@ -90,6 +90,9 @@ fn split_relief(r: &Vec3) -> (f64, Vec3) {
     if dir.y >= 0.0 { (mag, dir) } else { (-mag, -dir) }
 }
 
+/// Quantile bins of the histogram term.
+const HISTOGRAM_BINS: usize = 16;
+
 /// Number of global candidates per vertex in fast search.
 const GLOBAL_CANDIDATES: usize = 24;
 
@@ -245,20 +248,36 @@ pub fn synthesize(
         let d = if cnt == 0 { f32::INFINITY } else { sum / cnt as f32 };
         if d.is_nan() { f32::INFINITY } else { d }
     };
-    let best_of = |cands: &[usize], sig: &[Option<Sample>]| -> usize {
+    // Histogram term (`signature.histogram` = λ): the exemplars' H split into NB quantile bins
+    // (each holds 1/NB of them); a candidate is penalized by `1 + λ·max(0, p − 1)`, p = the
+    // share of the hole's copies so far in its bin over 1/NB, so that the hole's distribution
+    // of relief values follows the exemplars'. Greedy growth otherwise collapses to the most
+    // common content: on a hole whose rim cut no dome, random-domes filled flat.
+    const NB: usize = HISTOGRAM_BINS;
+    let hist_lambda = params.histogram as f32;
+    let ex_bin: Vec<u8> = {
+        let mut hv: Vec<f32> = ex_vertex.iter().map(|&v| hs[v as usize]).collect();
+        hv.sort_unstable_by(|a, b| a.total_cmp(b));
+        let edges: Vec<f32> = (1..NB).map(|i| hv[(i * hv.len() / NB).min(hv.len() - 1)]).collect();
+        ex_vertex.iter().map(|&v| edges.partition_point(|&e| e <= hs[v as usize]) as u8).collect()
+    };
+    let mut syn_count = [0u32; NB];
+    let mut syn_total = 0u32;
+    let mut bin_factor = [1.0f32; NB];
+    let best_of = |cands: &[usize], sig: &[Option<Sample>], bin_factor: &[f32; NB]| -> usize {
         let mut best = (f32::INFINITY, usize::MAX);
         for &e in cands {
-            let d = distance(e, sig);
+            let d = distance(e, sig) * bin_factor[ex_bin[e] as usize];
             if d < best.0 || (d == best.0 && e < best.1) {
                 best = (d, e);
             }
         }
         best.1
     };
-    let best_exact = |sig: &[Option<Sample>]| -> usize {
+    let best_exact = |sig: &[Option<Sample>], bin_factor: &[f32; NB]| -> usize {
         (0..ne)
             .into_par_iter()
-            .map(|e| (distance(e, sig), e))
+            .map(|e| (distance(e, sig) * bin_factor[ex_bin[e] as usize], e))
             .reduce(|| (f32::INFINITY, usize::MAX), |a, b| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a })
             .1
     };
@@ -294,10 +313,24 @@ pub fn synthesize(
                 return Err(SynthesisError::Canceled);
             }
             eval(&hole_windows[oi], &state, &hs, &ds, &mut sig);
+            if hist_lambda > 0.0 {
+                let prev = sources[v as usize];
+                if prev != u32::MAX {
+                    // re-matching: v's current copy does not count against its own choice
+                    if let Some(pe) = exemplar_index_of(prev) {
+                        syn_count[ex_bin[pe] as usize] -= 1;
+                        syn_total -= 1;
+                    }
+                }
+                for b in 0..NB {
+                    let ratio = NB as f32 * (syn_count[b] + 1) as f32 / (syn_total + NB as u32) as f32;
+                    bin_factor[b] = 1.0 + hist_lambda * (ratio - 1.0).max(0.0);
+                }
+            }
             let exact = search == Search::Exact || (pass == 0 && is_hole_first_ring[oi]);
             let e = if exact {
                 evaluations += ne as u64;
-                best_exact(&sig)
+                best_exact(&sig, &bin_factor)
             } else {
                 cands.clear();
                 for u in input.topo.neighbors(v) {
@@ -324,9 +357,13 @@ pub fn synthesize(
                 cands.sort_unstable();
                 cands.dedup();
                 evaluations += cands.len() as u64;
-                best_of(&cands, &sig)
+                best_of(&cands, &sig, &bin_factor)
             };
             let src = ex_vertex[e];
+            if hist_lambda > 0.0 {
+                syn_count[ex_bin[e] as usize] += 1;
+                syn_total += 1;
+            }
             sources[v as usize] = src;
             relief[v as usize] = relief[src as usize];
             hs[v as usize] = hs[src as usize];
