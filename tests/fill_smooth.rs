@@ -220,3 +220,25 @@ fn zero_width_crack_longer_than_the_dynamic_program_fills() {
         check_invariants(&input, &out.mesh, 1);
     }
 }
+
+/// A cancel that arrives while a hole is being filled (after the fill's own checks before the
+/// holes) stops it inside the smooth fill's stages, not only between holes.
+#[test]
+fn cancel_during_a_hole_stops_the_smooth_fill() {
+    use meshmend::fill::{Control, FillError};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    struct CancelAfter(AtomicUsize, usize);
+    impl Control for CancelAfter {
+        fn is_canceled(&self) -> bool {
+            self.0.fetch_add(1, Ordering::Relaxed) >= self.1
+        }
+    }
+    let plane = triangular_lattice(30.0, 30.0, 1.0);
+    let input = cut_hole(&plane, Vec3::new(15.0, 13.0, 0.0), 6.0);
+    let prepared = prepare(input).expect("valid mesh");
+    // two checks pass (before the holes, before this hole); the third is inside the hole
+    let ctl = CancelAfter(AtomicUsize::new(0), 2);
+    let result = fill_holes(&prepared, &smooth(), &ctl);
+    assert!(matches!(result, Err(FillError::Canceled)), "{:?}", result.map(|o| o.report.holes.len()));
+    assert!(ctl.0.load(Ordering::Relaxed) > 2, "the hole's own stages checked for cancel");
+}

@@ -16,6 +16,8 @@ use crate::mesh::Vec3;
 pub enum FairError {
     #[error("fairing system: {0}")]
     Solve(String),
+    #[error("canceled")]
+    Canceled,
     #[error("fairing patch topology: {0}")]
     Topology(#[from] crate::mesh::topology::TopologyError),
 }

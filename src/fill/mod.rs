@@ -19,6 +19,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use fair::FairError;
 use smooth_fill::{HolePatch, SmoothFillParams, smooth_fill};
 
 use crate::mesh::holes::BoundaryLoop;
@@ -182,12 +183,15 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
         .map(|&li| {
             check_canceled(ctl)?;
             let l = &loops[li];
-            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params)
-                .map_err(|e| FillError::Hole { hole: li, reason: e.to_string() })?;
+            let canceled = || ctl.is_canceled();
+            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params, &canceled)
+                .map_err(|e| match e {
+                    FairError::Canceled => FillError::Canceled,
+                    e => FillError::Hole { hole: li, reason: e.to_string() },
+                })?;
             let mut info = None;
             let mut dbg = None;
             if params.mode == params::Mode::Relief && !patch.new_positions.is_empty() {
-                let canceled = || ctl.is_canceled();
                 // relief_fill leaves the smooth patch intact when it fails
                 let mut attempt = patch.clone();
                 match relief_fill::relief_fill(mesh, topo, &l.vertices, &mut attempt, params, &canceled) {

@@ -38,9 +38,13 @@ pub struct Patch {
     pub triangles: Vec<[u32; 3]>,
 }
 
+/// The error text of a canceled refinement.
+pub const CANCELED: &str = "canceled";
+
 /// Refines `patch` in place. Returns the number of split rounds run, or an error when the
-/// triangles do not form an oriented manifold patch.
-pub fn refine_patch(patch: &mut Patch, params: &RefineParams) -> Result<usize, String> {
+/// triangles do not form an oriented manifold patch or `canceled` returned true (checked every
+/// round and every 4,096 triangles).
+pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn() -> bool) -> Result<usize, String> {
     let mut opp = build_opposites(&patch.triangles)?;
     let mut stack: Vec<u32> = (0..opp.len() as u32).collect();
     flip_until_delaunay(patch, &mut opp, &mut stack);
@@ -52,6 +56,9 @@ pub fn refine_patch(patch: &mut Patch, params: &RefineParams) -> Result<usize, S
         for f in 0..count {
             if patch.positions.len() >= params.max_vertices {
                 break;
+            }
+            if f % 4096 == 0 && canceled() {
+                return Err(CANCELED.to_string());
             }
             let t = patch.triangles[f];
             let p = t.map(|v| patch.positions[v as usize]);

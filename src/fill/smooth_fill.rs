@@ -45,6 +45,7 @@ pub fn smooth_fill(
     loop_vertices: &[u32],
     loop_half_edges: &[u32],
     params: &SmoothFillParams,
+    canceled: &dyn Fn() -> bool,
 ) -> Result<HolePatch, FairError> {
     let n = loop_vertices.len();
     let base = positions.len() as u32;
@@ -87,7 +88,8 @@ pub fn smooth_fill(
     if !forbidden.is_empty() {
         warnings.push(format!("{} surface edge(s) bridge the loop; the fill avoids them", forbidden.len()));
     }
-    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate);
+    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate, canceled)
+        .ok_or(FairError::Canceled)?;
     if tri.splits > 0 {
         warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }
@@ -101,7 +103,11 @@ pub fn smooth_fill(
     let mut patch_positions = pts.clone();
     patch_positions.extend_from_slice(&tri.extra_points);
     let mut patch = Patch { positions: patch_positions, sigma, triangles: tri.triangles };
-    refine_patch(&mut patch, &params.refine).map_err(FairError::Solve)?;
+    refine_patch(&mut patch, &params.refine, canceled)
+        .map_err(|e| if e == super::refine::CANCELED { FairError::Canceled } else { FairError::Solve(e) })?;
+    if canceled() {
+        return Err(FairError::Canceled);
+    }
     times.push(StageTime { stage: "refine", seconds: t1.elapsed().as_secs_f64() });
 
     // Local mesh for fairing: the patch plus every original face touching the loop.

@@ -49,12 +49,13 @@ pub fn triangulate_hole(
     vertex_normals: &[Vec3],
     forbidden: &HashSet<(u32, u32)>,
     params: &TriangulateParams,
-) -> Triangulation {
+    canceled: &dyn Fn() -> bool,
+) -> Option<Triangulation> {
     let n = points.len();
     let mut all: Vec<Vec3> = points.to_vec();
     let mut out = Triangulation::default();
     if n < 3 {
-        return out;
+        return Some(out);
     }
     let mean_edge = (0..n).map(|i| (points[(i + 1) % n] - points[i]).norm()).sum::<f64>() / n as f64;
     // Work list of sub-loops: (vertex ids, per-edge outside normal if the edge is original).
@@ -62,6 +63,9 @@ pub fn triangulate_hole(
     let first_normals: Vec<Option<Vec3>> = edge_normals.iter().map(|&v| Some(v)).collect();
     let mut work = vec![(first, first_normals)];
     while let Some((ids, normals)) = work.pop() {
+        if canceled() {
+            return None;
+        }
         if ids.len() <= params.max_dp_vertices.max(3) {
             liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
             continue;
@@ -104,7 +108,7 @@ pub fn triangulate_hole(
         work.push((ids1, nrm1));
     }
     out.extra_points = all.split_off(n);
-    out
+    Some(out)
 }
 
 /// Picks a chord `(a, b)`, `a < b`, of the sub-loop `ids` for splitting: both pieces get at
@@ -294,11 +298,11 @@ mod tests {
     fn forbidden_diagonal_is_never_used() {
         let pts = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.2, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
         let up = [Vec3::z(); 4];
-        let free = triangulate_hole(&pts, &up, &up, &HashSet::new(), &TriangulateParams::default());
+        let free = triangulate_hole(&pts, &up, &up, &HashSet::new(), &TriangulateParams::default(), &|| false).unwrap();
         assert_eq!(free.triangles.len(), 2);
         let used = diagonal(&free.triangles);
         let forbidden: HashSet<(u32, u32)> = [used].into_iter().collect();
-        let constrained = triangulate_hole(&pts, &up, &up, &forbidden, &TriangulateParams::default());
+        let constrained = triangulate_hole(&pts, &up, &up, &forbidden, &TriangulateParams::default(), &|| false).unwrap();
         let other = diagonal(&constrained.triangles);
         assert_ne!(other, used);
         assert!(other == (0, 2) || other == (1, 3));
