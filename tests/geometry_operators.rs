@@ -10,7 +10,7 @@ use meshmend::geometry::laplacian::{
 use meshmend::geometry::frames::{
     jacobian_in_frame, jacobian_world_to_uv, tangent_frames, vertex_normals,
 };
-use meshmend::geometry::geodesic::dijkstra;
+use meshmend::geometry::geodesic::{dijkstra, dijkstra_reached};
 use meshmend::geometry::parameterize::{
     ParamError, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats,
 };
@@ -619,6 +619,13 @@ fn dijkstra_on_a_grid_matches_the_grid_metric() {
             assert!(limited[v].is_infinite());
         }
     }
+    // the sparse form lists exactly the reached vertices, by index
+    let (dist, mut reached) = dijkstra_reached(&m.positions, &topo, &[src], 5.0);
+    assert_eq!(dist, limited);
+    reached.sort_unstable();
+    let finite: Vec<u32> = (0..d.len() as u32).filter(|&v| limited[v as usize].is_finite()).collect();
+    assert_eq!(reached, finite);
+    assert!(reached.len() < d.len() / 4, "a 5-ball reaches a small part of the grid");
     // multi-source: the minimum of single-source distances; bad sources ignored
     let other = (n * (n + 1) + n) as u32; // corner (n, n)
     let both = dijkstra(&m.positions, &topo, &[src, other, 1_000_000], f64::INFINITY);

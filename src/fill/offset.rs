@@ -8,7 +8,7 @@
 
 use std::collections::HashMap;
 
-use crate::geometry::dijkstra;
+use crate::geometry::dijkstra_reached;
 use crate::mesh::holes::boundary_loops;
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, Vec3};
@@ -61,13 +61,18 @@ pub fn offset_domain(
     let mut warnings = Vec::new();
     let hole_radius = (hole_area / std::f64::consts::PI).sqrt();
     let search = radius.unwrap_or(0.0).max(4.0 * hole_radius).max(min_radius) + 4.0 * mean_loop_edge(mesh, loop_vertices);
-    let dist = dijkstra(&mesh.positions, topo, loop_vertices, search);
-    // Faces reached, keyed by their closest vertex's distance.
+    let (dist, near) = dijkstra_reached(&mesh.positions, topo, loop_vertices, search);
+    // Faces reached, keyed by their closest vertex's distance: walked from the reached
+    // vertices (each face once, from its smallest reached corner), not over the whole mesh.
+    let faces_all = topo.faces();
     let mut reached: Vec<(f64, u32)> = Vec::new();
-    for (f, face) in topo.faces().iter().enumerate() {
-        let d = face.iter().map(|&v| dist[v as usize]).fold(f64::INFINITY, f64::min);
-        if d.is_finite() {
-            reached.push((d, f as u32));
+    for &v in &near {
+        for f in topo.vertex_faces(v) {
+            let face = faces_all[f as usize];
+            let owner = face.iter().copied().filter(|&u| dist[u as usize].is_finite()).min();
+            if owner == Some(v) {
+                reached.push((face.iter().map(|&u| dist[u as usize]).fold(f64::INFINITY, f64::min), f));
+            }
         }
     }
     reached.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));

@@ -35,17 +35,26 @@ impl PartialOrd for Entry {
 ///
 /// Deterministic: ties are broken by vertex index. Sources out of range are ignored; edges with
 /// non-finite lengths are not traversed. O((V + E) log V) over the vertices reached only (plus
-/// the O(V) output vector).
+/// the O(V) distance vector).
 pub fn dijkstra(positions: &[Vec3], topo: &Topology, sources: &[u32], max_distance: f64) -> Vec<f64> {
+    dijkstra_reached(positions, topo, sources, max_distance).0
+}
+
+/// [`dijkstra`] plus the vertices it reached (each once, in the order first reached), so that
+/// a caller can walk the ball searched instead of the whole mesh (one hole of a large scan
+/// touches a tiny part of it).
+pub fn dijkstra_reached(positions: &[Vec3], topo: &Topology, sources: &[u32], max_distance: f64) -> (Vec<f64>, Vec<u32>) {
     let n = topo.vertex_count();
     let mut dist = vec![f64::INFINITY; n];
+    let mut touched = Vec::new();
     let mut heap = BinaryHeap::new();
     if max_distance.is_nan() || max_distance < 0.0 {
-        return dist;
+        return (dist, touched);
     }
     for &s in sources {
         if (s as usize) < n && dist[s as usize] != 0.0 {
             dist[s as usize] = 0.0;
+            touched.push(s);
             heap.push(Entry { dist: 0.0, vertex: s });
         }
     }
@@ -57,6 +66,9 @@ pub fn dijkstra(positions: &[Vec3], topo: &Topology, sources: &[u32], max_distan
         let mut relax = |w: u32| {
             let nd = d + (positions[w as usize] - pv).norm();
             if nd <= max_distance && nd < dist[w as usize] {
+                if dist[w as usize] == f64::INFINITY {
+                    touched.push(w);
+                }
                 dist[w as usize] = nd;
                 heap.push(Entry { dist: nd, vertex: w });
             }
@@ -72,5 +84,5 @@ pub fn dijkstra(positions: &[Vec3], topo: &Topology, sources: &[u32], max_distan
             relax(topo.from(topo.prev(last)));
         }
     }
-    dist
+    (dist, touched)
 }

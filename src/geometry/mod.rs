@@ -25,7 +25,7 @@ pub use frames::{
     jacobian_in_frame, jacobian_world_to_uv, tangent_frames, tangent_frames_with_normals,
     vertex_normals, vertex_uv_gradients,
 };
-pub use geodesic::dijkstra;
+pub use geodesic::{dijkstra, dijkstra_reached};
 pub use parameterize::{
     ParamError, ParamStats, flipped_triangles, mean_value_unit_square,
     mean_value_unit_square_with_stats, uv_triangle_orientations,
