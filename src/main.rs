@@ -137,7 +137,7 @@ fn cmd_fill(
     quiet: bool,
     intermediates: Option<&std::path::Path>,
 ) -> Result<(), String> {
-    use meshmend::fill::{FillParams, fill_holes, params::Mode};
+    use meshmend::fill::{FillParams, fill_holes_owned, params::Mode};
     let mut params = match params_path {
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
@@ -175,7 +175,7 @@ fn cmd_fill(
         Some(b)
     };
     let ctl = BarControl { bar };
-    let outcome = fill_holes(&prepared, &params, &ctl).map_err(|e| format!("{}: {e}", input.display()))?;
+    let outcome = fill_holes_owned(prepared, &params, &ctl).map_err(|e| format!("{}: {e}", input.display()))?;
     if let Some(b) = &ctl.bar {
         b.finish_and_clear();
     }

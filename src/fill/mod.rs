@@ -12,6 +12,7 @@ pub mod smooth_fill;
 pub mod synthesize;
 pub mod triangulate;
 
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -151,13 +152,30 @@ pub struct FillOutcome {
 /// unchanged and in order; new ones are appended (DESIGN §2.9). Holes are filled in parallel;
 /// the output does not depend on the number of threads.
 pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
+    fill(Cow::Borrowed(&input.mesh), &input.topology, &input.warnings, input.area, params, ctl)
+}
+
+/// [`fill_holes`] taking the input by value: the output grows from the input's own storage
+/// instead of a copy of it (a reallocation that the allocator can often do in place).
+pub fn fill_holes_owned(input: Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
+    let Prepared { mesh, topology, warnings, area } = input;
+    fill(Cow::Owned(mesh), &topology, &warnings, area, params, ctl)
+}
+
+fn fill(
+    source: Cow<'_, Mesh>,
+    topo: &crate::mesh::topology::Topology,
+    input_warnings: &[String],
+    area: f64,
+    params: &FillParams,
+    ctl: &dyn Control,
+) -> Result<FillOutcome, FillError> {
     let start = Instant::now();
     params.validate()?;
-    let mesh = &input.mesh;
-    let topo = &input.topology;
-    let mut warnings = input.warnings.clone();
+    let mesh: &Mesh = &source;
+    let mut warnings = input_warnings.to_vec();
     let mut loops = boundary_loops(mesh, topo);
-    classify_outer(&mut loops, input.area, DEFAULT_OUTER_AREA_FRACTION);
+    classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
     for (i, l) in loops.iter().enumerate() {
         if l.outer {
             warnings.push(format!("loop {i} ({} edges) is an outer boundary and is left open", l.boundary_edges));
@@ -216,11 +234,22 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
     ctl.progress(Stage::Assemble, 1.0);
     let holes_s = t_holes.elapsed().as_secs_f64();
     let t_assemble = Instant::now();
-    // One copy of the input, with room for what the holes add (a clone would copy it again
-    // when the appended vertices outgrow its capacity).
+    // The input's storage with room for what the holes add: reserved in place when owned,
+    // else one copy (a clone would copy again when the appended vertices outgrow it).
     let added_vertices: usize = patches.iter().flatten().map(|p| p.0.new_positions.len()).sum();
     let added_faces: usize = patches.iter().flatten().map(|p| p.0.faces.len()).sum();
-    let mut out = Mesh::with_capacity_from(mesh, added_vertices, added_faces);
+    let has_props = !mesh.vertex_props.is_empty();
+    let mut out = match source {
+        Cow::Borrowed(m) => Mesh::with_capacity_from(m, added_vertices, added_faces),
+        Cow::Owned(mut m) => {
+            m.positions.reserve_exact(added_vertices);
+            m.faces.reserve_exact(added_faces);
+            for p in &mut m.vertex_props {
+                p.values.reserve_exact(added_vertices);
+            }
+            m
+        }
+    };
     let mut holes = Vec::with_capacity(selected.len());
     let mut intermediates = Vec::new();
     let mut failed = Vec::new();
@@ -241,8 +270,8 @@ pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> R
         let offset = out.positions.len() as u32;
         for &p in &patch.new_positions {
             // Interpolation weights matter only when there are extra properties to carry.
-            let weights =
-                if mesh.vertex_props.is_empty() { Vec::new() } else { nearest_loop_weights(&mesh.positions, &l.vertices, p) };
+            // (the originals keep their indices in `out`)
+            let weights = if has_props { nearest_loop_weights(&out.positions, &l.vertices, p) } else { Vec::new() };
             out.push_interpolated_vertex(p, &weights);
         }
         let remap = |v: u32| if v >= patch.base { offset + (v - patch.base) } else { v };

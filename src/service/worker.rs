@@ -23,7 +23,7 @@ use super::meshes;
 use super::problem::{Kind, Problem};
 use super::store::{Claimed, Finish, Heartbeat};
 use super::{AppState, now_ms};
-use crate::fill::{Control, FillError, FillParams, Stage, fill_holes};
+use crate::fill::{Control, FillError, FillParams, Stage, fill_holes_owned};
 use crate::mesh::io::{self, Format, MeshIoError, WriteOptions};
 
 /// Progress, stage timing and cancellation shared between the async side and the pipeline.
@@ -161,7 +161,7 @@ fn process(
         return Err(Failure::Canceled);
     }
     ctl.set("load", 0.05);
-    let outcome = fill_holes(&prepared, params, ctl).map_err(fill_problem)?;
+    let outcome = fill_holes_owned(prepared, params, ctl).map_err(fill_problem)?;
     if ctl.is_canceled() {
         return Err(Failure::Canceled);
     }
