@@ -577,7 +577,7 @@ components:
           $ref: '#/components/schemas/State'
         stage:
           type: [string, 'null']
-          description: Pipeline stage while running (`load`, `select`, ..., `assemble`, `write`).
+          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
         progress:
           type: number
           minimum: 0

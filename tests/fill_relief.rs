@@ -145,3 +145,30 @@ fn synthesis_options_continue_the_domes() {
         assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
     }
 }
+
+/// Progress names every stage of a hole as it starts, in pipeline order, so that a long single
+/// hole does not sit on one message.
+#[test]
+fn progress_names_each_stage_of_a_hole() {
+    use meshmend::fill::{Control, Stage};
+    use std::sync::Mutex;
+    struct Record(Mutex<Vec<&'static str>>);
+    impl Control for Record {
+        fn progress(&self, stage: Stage, _fraction: f64) {
+            let mut v = self.0.lock().unwrap();
+            if v.last() != Some(&stage.name()) {
+                v.push(stage.name());
+            }
+        }
+    }
+    let (_t, input) = surface(domes);
+    let prepared = prepare(input).expect("valid mesh");
+    let ctl = Record(Mutex::new(Vec::new()));
+    fill_holes(&prepared, &FillParams::default(), &ctl).expect("fill succeeds");
+    let seen = ctl.0.into_inner().unwrap();
+    let expected = [
+        "select", "triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize",
+        "highpass", "reconstruct", "relax", "coarse_fill", "assemble",
+    ];
+    assert_eq!(seen, expected);
+}

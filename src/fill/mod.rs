@@ -33,12 +33,16 @@ pub use params::{FillParams, ParamError};
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
     Select,
+    Triangulate,
+    Refine,
+    Fair,
     Offset,
     Smooth,
     CoarseFill,
     Laplacian,
     Parameterize,
     Synthesize,
+    Highpass,
     Reconstruct,
     Relax,
     Assemble,
@@ -48,12 +52,16 @@ impl Stage {
     pub fn name(self) -> &'static str {
         match self {
             Stage::Select => "select",
+            Stage::Triangulate => "triangulate",
+            Stage::Refine => "refine",
+            Stage::Fair => "fair",
             Stage::Offset => "offset",
             Stage::Smooth => "smooth",
             Stage::CoarseFill => "coarse_fill",
             Stage::Laplacian => "laplacian",
             Stage::Parameterize => "parameterize",
             Stage::Synthesize => "synthesize",
+            Stage::Highpass => "highpass",
             Stage::Reconstruct => "reconstruct",
             Stage::Relax => "relax",
             Stage::Assemble => "assemble",
@@ -202,7 +210,9 @@ fn fill(
             check_canceled(ctl)?;
             let l = &loops[li];
             let canceled = || ctl.is_canceled();
-            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params, &canceled)
+            // Stage names while a hole is worked on; the fraction moves when a hole is done.
+            let stage = |s: Stage| ctl.progress(s, done.load(Ordering::Relaxed) as f64 / total as f64);
+            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params, &canceled, &stage)
                 .map_err(|e| match e {
                     FairError::Canceled => FillError::Canceled,
                     e => FillError::Hole { hole: li, reason: e.to_string() },
@@ -212,7 +222,7 @@ fn fill(
             if params.mode == params::Mode::Relief && !patch.new_positions.is_empty() {
                 // relief_fill leaves the smooth patch intact when it fails
                 let mut attempt = patch.clone();
-                match relief_fill::relief_fill(mesh, topo, &l.vertices, &mut attempt, params, &canceled) {
+                match relief_fill::relief_fill(mesh, topo, &l.vertices, &mut attempt, params, &canceled, &stage) {
                     Ok((ri, debug)) => {
                         patch = attempt;
                         info = Some(ri);

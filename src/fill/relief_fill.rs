@@ -13,7 +13,7 @@ use super::offset::{Domain, offset_domain};
 use super::params::FillParams;
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
-use super::StageTime;
+use super::{Stage, StageTime};
 use crate::geometry::laplacian::{cotan_dirichlet_system, cotan_weights, laplacian_coordinates_guarded, vertex_areas};
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
 use crate::mesh::topology::Topology;
@@ -50,8 +50,17 @@ pub fn relief_fill(
     patch: &mut HolePatch,
     params: &FillParams,
     canceled: &(dyn Fn() -> bool + Sync),
+    stage: &dyn Fn(Stage),
 ) -> Result<(ReliefInfo, Option<ReliefDebug>), String> {
     let mut times = Vec::new();
+    // Each stage starts by saying so and by checking for cancel.
+    let begin = |s: Stage| -> Result<Instant, String> {
+        if canceled() {
+            return Err("canceled".into());
+        }
+        stage(s);
+        Ok(Instant::now())
+    };
     let fill_area: f64 = patch
         .faces
         .iter()
@@ -60,7 +69,7 @@ pub fn relief_fill(
             0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm()
         })
         .sum();
-    let t = Instant::now();
+    let t = begin(Stage::Offset)?;
     // The exemplar band must hold whole signature windows between the hole and the rim.
     let loop_unit = {
         let n = loop_vertices.len();
@@ -79,14 +88,14 @@ pub fn relief_fill(
     };
     let window = (params.signature.size - 1) as f64 * unit;
 
-    let t = Instant::now();
+    let t = begin(Stage::Smooth)?;
     let s = coarse_surface(&dom, &params.smoothing, window).map_err(|e| e.to_string())?;
     times.push(StageTime { stage: "smooth", seconds: t.elapsed().as_secs_f64() });
     if canceled() {
         return Err("canceled".into());
     }
 
-    let t = Instant::now();
+    let t = begin(Stage::Laplacian)?;
     let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
     let (delta_o, g1) = laplacian_coordinates_guarded(&dom.positions[..nr], &region_topo);
     let (delta_s, g2) = laplacian_coordinates_guarded(&s, &dom.topology);
@@ -95,7 +104,7 @@ pub fn relief_fill(
     }
     times.push(StageTime { stage: "laplacian", seconds: t.elapsed().as_secs_f64() });
 
-    let t = Instant::now();
+    let t = begin(Stage::Parameterize)?;
     let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
     let normals = vertex_normals(&s, &dom.topology);
     let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
@@ -103,7 +112,7 @@ pub fn relief_fill(
     let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
     times.push(StageTime { stage: "parameterize", seconds: t.elapsed().as_secs_f64() });
 
-    let t = Instant::now();
+    let t = begin(Stage::Synthesize)?;
     let mut state = vec![ReliefState::Known; nd];
     for v in nr..nd {
         state[v] = ReliefState::Unknown;
@@ -138,7 +147,7 @@ pub fn relief_fill(
     // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
     // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
     // ≈ 0 and passes untouched.
-    let t = Instant::now();
+    let t = begin(Stage::Highpass)?;
     let mut synth_relief = synth.relief.clone();
     {
         let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
@@ -160,7 +169,7 @@ pub fn relief_fill(
     }
     times.push(StageTime { stage: "highpass", seconds: t.elapsed().as_secs_f64() });
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
-    let t = Instant::now();
+    let t = begin(Stage::Reconstruct)?;
     let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();
     let sys = cotan_dirichlet_system(&s, &dom.topology, &free);
     let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth_relief[v] } else { Vec3::zeros() }).collect();
@@ -196,7 +205,7 @@ pub fn relief_fill(
     reconstruct(&sys, &delta, reference, mu, &seam_rows, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
     times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
 
-    let t = Instant::now();
+    let t = begin(Stage::Relax)?;
     relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
     times.push(StageTime { stage: "relax", seconds: t.elapsed().as_secs_f64() });
 

@@ -5,7 +5,7 @@ use std::time::Instant;
 use super::fair::{FairError, fair_patch};
 use super::refine::{Patch, RefineParams, refine_patch};
 use super::triangulate::{TriangulateParams, triangulate_hole};
-use super::StageTime;
+use super::{Stage, StageTime};
 use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
 
@@ -46,6 +46,7 @@ pub fn smooth_fill(
     loop_half_edges: &[u32],
     params: &SmoothFillParams,
     canceled: &dyn Fn() -> bool,
+    stage: &dyn Fn(Stage),
 ) -> Result<HolePatch, FairError> {
     let n = loop_vertices.len();
     let base = positions.len() as u32;
@@ -53,6 +54,7 @@ pub fn smooth_fill(
     let mut times = Vec::new();
     let mut warnings = Vec::new();
 
+    stage(Stage::Triangulate);
     let t0 = Instant::now();
     let pts: Vec<Vec3> = loop_vertices.iter().map(|&v| positions[v as usize]).collect();
     let edge_normals: Vec<Vec3> =
@@ -95,6 +97,7 @@ pub fn smooth_fill(
     }
     times.push(StageTime { stage: "triangulate", seconds: t0.elapsed().as_secs_f64() });
 
+    stage(Stage::Refine);
     let t1 = Instant::now();
     let mean_edge = (0..n).map(|i| (pts[(i + 1) % n] - pts[i]).norm()).sum::<f64>() / n as f64;
     let mut sigma: Vec<f64> =
@@ -111,6 +114,7 @@ pub fn smooth_fill(
     times.push(StageTime { stage: "refine", seconds: t1.elapsed().as_secs_f64() });
 
     // Local mesh for fairing: the patch plus every original face touching the loop.
+    stage(Stage::Fair);
     let t2 = Instant::now();
     let np = patch.positions.len();
     let mut local_of = std::collections::HashMap::<u32, u32>::new();
