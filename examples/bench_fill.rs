@@ -20,7 +20,8 @@
 //! report's count of exemplar vertices with a complete signature window.
 //!
 //! A run is skipped when the fit of the previous sizes predicts it would overrun what is left
-//! of `--budget` (default 540 s wall, generation included); skipped rows say so.
+//! of `--budget` (default 540 s wall, generation included; the smooth section leaves 40 % of it to the
+//! later ones); skipped rows say so.
 
 use std::time::{Duration, Instant};
 
@@ -213,7 +214,8 @@ fn main() {
         let r = n as f64 / 7.05;
         let side = 3.0 * r + 20.0;
         if let Some(p) = predict(&fit, n as f64) {
-            if p > left(&t_start) - 200.0 {
+            // keep 40 % of the budget for the relief and sphere sections
+            if p > left(&t_start) - 0.4 * args.budget {
                 rows.push(Row { label: format!("r={r:.0}"), edges: n, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
                     note: format!("skipped: predicted {p:.0} s > budget left") });
                 continue;
