@@ -38,14 +38,19 @@ pub struct Patch {
     pub triangles: Vec<[u32; 3]>,
 }
 
-/// The error text of a canceled refinement.
-pub const CANCELED: &str = "canceled";
+#[derive(Debug, thiserror::Error)]
+pub enum RefineError {
+    #[error("refinement canceled")]
+    Canceled,
+    #[error("{0}")]
+    Patch(String),
+}
 
 /// Refines `patch` in place. Returns the number of split rounds run, or an error when the
 /// triangles do not form an oriented manifold patch or `canceled` returned true (checked every
 /// round and every 4,096 triangles).
-pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn() -> bool) -> Result<usize, String> {
-    let mut opp = build_opposites(&patch.triangles)?;
+pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn() -> bool) -> Result<usize, RefineError> {
+    let mut opp = build_opposites(&patch.triangles).map_err(RefineError::Patch)?;
     let mut stack: Vec<u32> = (0..opp.len() as u32).collect();
     flip_until_delaunay(patch, &mut opp, &mut stack);
     let mut rounds = 0;
@@ -58,7 +63,7 @@ pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn(
                 break;
             }
             if f % 4096 == 0 && canceled() {
-                return Err(CANCELED.to_string());
+                return Err(RefineError::Canceled);
             }
             let t = patch.triangles[f];
             let p = t.map(|v| patch.positions[v as usize]);

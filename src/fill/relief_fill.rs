@@ -79,7 +79,7 @@ pub fn relief_fill(
     let (dom, warns) = offset_domain(mesh, topo, loop_vertices, &patch.new_positions, &patch.faces, fill_area, params.offset_radius, min_radius)
         .map_err(|e| e.to_string())?;
     patch.warnings.extend(warns);
-    times.push(StageTime { stage: "offset", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Offset.name(), seconds: t.elapsed().as_secs_f64() });
     let nr = dom.n_region;
     let nd = dom.positions.len();
     let unit = {
@@ -90,10 +90,7 @@ pub fn relief_fill(
 
     let t = begin(Stage::Smooth)?;
     let s = coarse_surface(&dom, &params.smoothing, window).map_err(|e| e.to_string())?;
-    times.push(StageTime { stage: "smooth", seconds: t.elapsed().as_secs_f64() });
-    if canceled() {
-        return Err("canceled".into());
-    }
+    times.push(StageTime { stage: Stage::Smooth.name(), seconds: t.elapsed().as_secs_f64() });
 
     let t = begin(Stage::Laplacian)?;
     let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
@@ -102,7 +99,7 @@ pub fn relief_fill(
     if g1 + g2 > 0 {
         patch.warnings.push(format!("{} near-degenerate triangle(s) guarded in the Laplacians", g1 + g2));
     }
-    times.push(StageTime { stage: "laplacian", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Laplacian.name(), seconds: t.elapsed().as_secs_f64() });
 
     let t = begin(Stage::Parameterize)?;
     let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
@@ -110,7 +107,7 @@ pub fn relief_fill(
     let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
     let jac = jacobian_world_to_uv(&normals, &s, &dom.topology, &uv);
     let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
-    times.push(StageTime { stage: "parameterize", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Parameterize.name(), seconds: t.elapsed().as_secs_f64() });
 
     let t = begin(Stage::Synthesize)?;
     let mut state = vec![ReliefState::Known; nd];
@@ -141,7 +138,7 @@ pub fn relief_fill(
             other => break other.map_err(|e| e.to_string())?,
         }
     };
-    times.push(StageTime { stage: "synthesize", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Synthesize.name(), seconds: t.elapsed().as_secs_f64() });
 
     // Net sources in the synthesized relief (half a dome copied next to the other half of
     // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
@@ -167,7 +164,7 @@ pub fn relief_fill(
             }
         }
     }
-    times.push(StageTime { stage: "highpass", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Highpass.name(), seconds: t.elapsed().as_secs_f64() });
     // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
     let t = begin(Stage::Reconstruct)?;
     let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();
@@ -203,11 +200,11 @@ pub fn relief_fill(
     let mut x = dom.positions.clone();
     let mu = drift_weight(DRIFT_CUTOFF_WINDOWS * window);
     reconstruct(&sys, &delta, reference, mu, &seam_rows, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
-    times.push(StageTime { stage: "reconstruct", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Reconstruct.name(), seconds: t.elapsed().as_secs_f64() });
 
     let t = begin(Stage::Relax)?;
     relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
-    times.push(StageTime { stage: "relax", seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Relax.name(), seconds: t.elapsed().as_secs_f64() });
 
     patch.new_positions.copy_from_slice(&x[nr..]);
     patch.stage_times.extend(times);

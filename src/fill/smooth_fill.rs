@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use super::fair::{FairError, fair_patch};
-use super::refine::{Patch, RefineParams, refine_patch};
+use super::refine::{Patch, RefineError, RefineParams, refine_patch};
 use super::triangulate::{TriangulateParams, triangulate_hole};
 use super::{Stage, StageTime};
 use crate::mesh::topology::Topology;
@@ -95,7 +95,7 @@ pub fn smooth_fill(
     if tri.splits > 0 {
         warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }
-    times.push(StageTime { stage: "triangulate", seconds: t0.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Triangulate.name(), seconds: t0.elapsed().as_secs_f64() });
 
     stage(Stage::Refine);
     let t1 = Instant::now();
@@ -107,11 +107,14 @@ pub fn smooth_fill(
     patch_positions.extend_from_slice(&tri.extra_points);
     let mut patch = Patch { positions: patch_positions, sigma, triangles: tri.triangles };
     refine_patch(&mut patch, &params.refine, canceled)
-        .map_err(|e| if e == super::refine::CANCELED { FairError::Canceled } else { FairError::Solve(e) })?;
+        .map_err(|e| match e {
+            RefineError::Canceled => FairError::Canceled,
+            RefineError::Patch(e) => FairError::Solve(e),
+        })?;
     if canceled() {
         return Err(FairError::Canceled);
     }
-    times.push(StageTime { stage: "refine", seconds: t1.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Refine.name(), seconds: t1.elapsed().as_secs_f64() });
 
     // Local mesh for fairing: the patch plus every original face touching the loop.
     stage(Stage::Fair);
@@ -140,7 +143,7 @@ pub fn smooth_fill(
     if guarded > 0 {
         warnings.push(format!("{guarded} near-degenerate triangle(s) guarded in the fairing weights"));
     }
-    times.push(StageTime { stage: "fair", seconds: t2.elapsed().as_secs_f64() });
+    times.push(StageTime { stage: Stage::Fair.name(), seconds: t2.elapsed().as_secs_f64() });
 
     // Map back: loop-local i < n → original vertex, n.. → new vertices.
     let to_global = |i: u32| if (i as usize) < n { loop_vertices[i as usize] } else { base + (i - n as u32) };

@@ -255,7 +255,9 @@ pub fn synthesize(
     // common content: on a hole whose rim cut no dome, random-domes filled flat.
     const NB: usize = HISTOGRAM_BINS;
     let hist_lambda = params.histogram as f32;
-    let ex_bin: Vec<u8> = {
+    let ex_bin: Vec<u8> = if hist_lambda == 0.0 {
+        vec![0; ne] // every factor stays 1
+    } else {
         let mut hv: Vec<f32> = ex_vertex.iter().map(|&v| hs[v as usize]).collect();
         hv.sort_unstable_by(|a, b| a.total_cmp(b));
         let edges: Vec<f32> = (1..NB).map(|i| hv[(i * hv.len() / NB).min(hv.len() - 1)]).collect();
