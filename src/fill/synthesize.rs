@@ -69,9 +69,27 @@ pub enum SynthesisError {
     Canceled,
 }
 
-/// One signature sample: `(k nearest vertex, weight)` lists, or empty when it falls outside D.
+/// A vertex's signature window: per sample, its `k` nearest vertices with their weights, in
+/// one flat array (`k` entries per sample). A sample that falls outside D has the vertex
+/// `OUTSIDE` in its first entry.
 struct Window {
-    samples: Vec<Vec<(u32, f32)>>,
+    entries: Vec<(u32, f32)>,
+    k: usize,
+}
+
+const OUTSIDE: u32 = u32::MAX;
+
+impl Window {
+    /// Each sample's neighbours, `None` outside D.
+    fn samples(&self) -> impl Iterator<Item = Option<&[(u32, f32)]>> + '_ {
+        self.entries.chunks_exact(self.k).map(|c| (c[0].0 != OUTSIDE).then_some(c))
+    }
+}
+
+/// A hole vertex's known samples: their positions in the window and their values.
+struct Query {
+    index: Vec<u32>,
+    value: Vec<Sample>,
 }
 
 /// Sample value: signed magnitude and unit direction (normal side).
@@ -118,19 +136,26 @@ pub fn synthesize(
     let ns = offsets.len();
     let kq = NonZero::new(k).expect("k ≥ 1");
     let known_at_start: Vec<bool> = input.state.iter().map(|&s| s == ReliefState::Known).collect();
-    let knn_tree = |p: Vector2<f64>| -> Vec<(u32, f32)> {
+    // Appends exactly k entries (a domain of fewer than k vertices repeats its last one with
+    // weight 0, which changes no average).
+    let knn_tree = |p: Vector2<f64>, out: &mut Vec<(u32, f32)>| {
         let res = tree.query(&[p.x, p.y]).nearest_n::<SquaredEuclidean<f64>>(kq).execute();
-        res.iter().map(|r| (r.item as u32, (1.0 / r.distance.max(1e-24)) as f32)).collect()
+        let start = out.len();
+        out.extend(res.iter().map(|r| (r.item as u32, (1.0 / r.distance.max(1e-24)) as f32)));
+        let last = out.last().map_or(0, |x| x.0);
+        out.resize(start + k, (last, 0.0));
     };
     // k nearest vertices of a (u, v) point: a uniform grid over the unit square (about two
     // vertices per cell); the 3×3 block of cells around the point is exact whenever the k-th
     // distance is within the block's inradius, else the tree answers. Same neighbours as the
     // tree (ties broken by vertex index), several times cheaper for the n² samples per vertex.
     let grid = UvGrid::new(input.uv);
-    let knn = |p: Vector2<f64>| -> Vec<(u32, f32)> {
-        match grid.nearest(input.uv, [p.x, p.y], k) {
-            Some(best) => best.iter().map(|&(d, u)| (u, (1.0 / d.max(1e-24)) as f32)).collect(),
-            None => knn_tree(p),
+    let knn = |p: Vector2<f64>, out: &mut Vec<(u32, f32)>| {
+        let mut best = [(f64::INFINITY, u32::MAX); UvGrid::MAX_K];
+        if grid.nearest([p.x, p.y], k, &mut best) {
+            out.extend(best[..k].iter().map(|&(d, u)| (u, (1.0 / d.max(1e-24)) as f32)));
+        } else {
+            knn_tree(p, out);
         }
     };
     // `complete_only`: an exemplar candidate, abandoned (None) at its first sample that falls
@@ -148,23 +173,23 @@ pub fn synthesize(
                 }
             }
         }
-        let mut samples = Vec::with_capacity(offsets.len());
+        let mut entries = Vec::with_capacity(offsets.len() * k);
         for &(a, b) in &offsets {
             let p = c + j * Vector2::new(a, b);
             if !inside(&p) {
                 if complete_only {
                     return None;
                 }
-                samples.push(Vec::new());
+                entries.resize(entries.len() + k, (OUTSIDE, 0.0));
                 continue;
             }
-            let found = knn(p);
-            if complete_only && !known_at_start[found[0].0 as usize] {
+            let first = entries.len();
+            knn(p, &mut entries);
+            if complete_only && !known_at_start[entries[first].0 as usize] {
                 return None;
             }
-            samples.push(found);
         }
-        Some(Window { samples })
+        Some(Window { entries, k })
     };
     let mut relief = input.relief;
     let mut state = input.state;
@@ -174,11 +199,11 @@ pub fn synthesize(
 
     let eval = |w: &Window, state: &[ReliefState], hs: &[f32], ds: &[[f32; 3]], out: &mut Vec<Option<Sample>>| {
         out.clear();
-        for s in &w.samples {
-            if s.is_empty() || state[s[0].0 as usize] != ReliefState::Known {
+        for s in w.samples() {
+            let Some(s) = s.filter(|s| state[s[0].0 as usize] == ReliefState::Known) else {
                 out.push(None);
                 continue;
-            }
+            };
             let (mut h, mut d, mut ws) = (0.0f32, [0.0f32; 3], 0.0f32);
             for &(v, wt) in s {
                 if state[v as usize] == ReliefState::Known {
@@ -225,28 +250,35 @@ pub fn synthesize(
         Metric::Curvature => (0.0, 1.0),
         Metric::Mixed => (params.weight as f32, 1.0 - params.weight as f32),
     };
-    let distance = |e: usize, sig: &[Option<Sample>]| -> f32 {
+    // The distance of exemplar `e` to the query, times `factor`; or ∞ as soon as the partial
+    // sum proves it above `bound` (every term is ≥ 0, and rounding is monotone, so a skipped
+    // candidate could not have won: the search's result is that of the full comparison).
+    let distance_within = |e: usize, q: &Query, factor: f32, bound: f32| -> f32 {
         let base = e * ns;
-        let (mut sum, mut cnt) = (0.0f32, 0u32);
-        for (i, s) in sig.iter().enumerate() {
-            if let Some(s) = s {
-                let x = &ex_sig[base + i];
-                let mut t = 0.0;
-                if wn > 0.0 {
-                    let dd = [s.d[0] - x.d[0], s.d[1] - x.d[1], s.d[2] - x.d[2]];
-                    t += wn * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]);
-                }
-                if wh > 0.0 {
-                    t += wh * (s.h - x.h).abs() / h_scale;
-                }
-                sum += t;
-                cnt += 1;
+        let cnt = q.index.len();
+        if cnt == 0 {
+            return f32::INFINITY;
+        }
+        let mut sum = 0.0f32;
+        for (c, (&i, s)) in q.index.iter().zip(&q.value).enumerate() {
+            let x = &ex_sig[base + i as usize];
+            let mut t = 0.0;
+            if wn > 0.0 {
+                let dd = [s.d[0] - x.d[0], s.d[1] - x.d[1], s.d[2] - x.d[2]];
+                t += wn * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]);
+            }
+            if wh > 0.0 {
+                t += wh * (s.h - x.h).abs() / h_scale;
+            }
+            sum += t;
+            if c % 8 == 7 && (sum / cnt as f32) * factor > bound {
+                return f32::INFINITY;
             }
         }
         // A NaN (never expected from finite relief) compares false with everything and would
         // leave no best candidate: rank it last instead.
-        let d = if cnt == 0 { f32::INFINITY } else { sum / cnt as f32 };
-        if d.is_nan() { f32::INFINITY } else { d }
+        let d = sum / cnt as f32;
+        (if d.is_nan() { f32::INFINITY } else { d }) * factor
     };
     // Histogram term (`signature.histogram` = λ): the exemplars' H split into NB quantile bins
     // (each holds 1/NB of them); a candidate is penalized by `1 + λ·max(0, p − 1)`, p = the
@@ -266,21 +298,23 @@ pub fn synthesize(
     let mut syn_count = [0u32; NB];
     let mut syn_total = 0u32;
     let mut bin_factor = [1.0f32; NB];
-    let best_of = |cands: &[usize], sig: &[Option<Sample>], bin_factor: &[f32; NB]| -> usize {
+    // Ties go to the lower exemplar index, whatever the order of evaluation.
+    let better = |a: (f32, usize), b: (f32, usize)| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a };
+    let best_of = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
         let mut best = (f32::INFINITY, usize::MAX);
         for &e in cands {
-            let d = distance(e, sig) * bin_factor[ex_bin[e] as usize];
-            if d < best.0 || (d == best.0 && e < best.1) {
-                best = (d, e);
-            }
+            best = better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e));
         }
         best.1
     };
-    let best_exact = |sig: &[Option<Sample>], bin_factor: &[f32; NB]| -> usize {
+    let best_exact = |q: &Query, bin_factor: &[f32; NB]| -> usize {
         (0..ne)
             .into_par_iter()
-            .map(|e| (distance(e, sig) * bin_factor[ex_bin[e] as usize], e))
-            .reduce(|| (f32::INFINITY, usize::MAX), |a, b| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a })
+            .fold(
+                || (f32::INFINITY, usize::MAX),
+                |best, e| better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e)),
+            )
+            .reduce(|| (f32::INFINITY, usize::MAX), better)
             .1
     };
     let mut sources = vec![u32::MAX; nv];
@@ -291,6 +325,7 @@ pub fn synthesize(
         .map(|&v| input.topo.neighbors(v).iter().any(|&u| state[u as usize] != ReliefState::Unknown))
         .collect();
     let mut sig = Vec::with_capacity(ns);
+    let mut query = Query { index: Vec::with_capacity(ns), value: Vec::with_capacity(ns) };
     let mut cands: Vec<usize> = Vec::new();
     let stride = (ne / GLOBAL_CANDIDATES).max(1);
     // Coherence candidate for v from a neighbour w with source s: s shifted by (v − w).
@@ -315,6 +350,14 @@ pub fn synthesize(
                 return Err(SynthesisError::Canceled);
             }
             eval(&hole_windows[oi], &state, &hs, &ds, &mut sig);
+            query.index.clear();
+            query.value.clear();
+            for (i, smp) in sig.iter().enumerate() {
+                if let Some(smp) = smp {
+                    query.index.push(i as u32);
+                    query.value.push(*smp);
+                }
+            }
             if hist_lambda > 0.0 {
                 let prev = sources[v as usize];
                 if prev != u32::MAX {
@@ -332,7 +375,7 @@ pub fn synthesize(
             let exact = search == Search::Exact || (pass == 0 && is_hole_first_ring[oi]);
             let e = if exact {
                 evaluations += ne as u64;
-                best_exact(&sig, &bin_factor)
+                best_exact(&query, &bin_factor)
             } else {
                 cands.clear();
                 for u in input.topo.neighbors(v) {
@@ -359,7 +402,7 @@ pub fn synthesize(
                 cands.sort_unstable();
                 cands.dedup();
                 evaluations += cands.len() as u64;
-                best_of(&cands, &sig, &bin_factor)
+                best_of(&cands, &query, &bin_factor)
             };
             let src = ex_vertex[e];
             if hist_lambda > 0.0 {
@@ -386,10 +429,8 @@ fn most_context_first(windows: &[Window], hole_order: &[u32], state: &[ReliefSta
     // for each vertex, the windows (with multiplicity) whose sample it is the nearest of
     let mut refs_start = vec![0u32; nv + 1];
     for w in windows {
-        for smp in &w.samples {
-            if let Some(&(u, _)) = smp.first() {
-                refs_start[u as usize + 1] += 1;
-            }
+        for smp in w.samples().flatten() {
+            refs_start[smp[0].0 as usize + 1] += 1;
         }
     }
     for i in 0..nv {
@@ -399,8 +440,9 @@ fn most_context_first(windows: &[Window], hole_order: &[u32], state: &[ReliefSta
     let mut refs = vec![0u32; refs_start[nv] as usize];
     let mut count = vec![0u32; windows.len()];
     for (oi, w) in windows.iter().enumerate() {
-        for smp in &w.samples {
-            if let Some(&(u, _)) = smp.first() {
+        for smp in w.samples().flatten() {
+            {
+                let u = smp[0].0;
                 refs[fill[u as usize] as usize] = oi as u32;
                 fill[u as usize] += 1;
                 count[oi] += (state[u as usize] == ReliefState::Known) as u32;
@@ -435,6 +477,8 @@ struct UvGrid {
     h: f64,
     start: Vec<u32>,
     items: Vec<u32>,
+    /// `uv` of `items`, in the same (cell) order.
+    points: Vec<[f64; 2]>,
 }
 
 impl UvGrid {
@@ -454,28 +498,38 @@ impl UvGrid {
         }
         let mut fill = count.clone();
         let mut items = vec![0u32; uv.len()];
+        let mut points = vec![[0.0; 2]; uv.len()];
         for (v, p) in uv.iter().enumerate() {
             let c = cell(p);
             items[fill[c] as usize] = v as u32;
+            points[fill[c] as usize] = *p;
             fill[c] += 1;
         }
-        UvGrid { n, h, start: count, items }
+        UvGrid { n, h, start: count, items, points }
     }
 
-    /// The k nearest points by (squared distance, index), or `None` when the 3×3 block cannot
-    /// prove them (too few points in it, or the k-th farther than the block's inradius).
-    fn nearest(&self, uv: &[[f64; 2]], p: [f64; 2], k: usize) -> Option<Vec<(f64, u32)>> {
-        if k == 0 || k > 8 {
-            return None;
+    /// Largest k the grid answers.
+    const MAX_K: usize = 8;
+
+    /// Writes the k nearest points by (squared distance, index) into `best[..k]`; false when
+    /// the 3×3 block cannot prove them (too few points in it, or the k-th farther than the
+    /// block's inradius).
+    fn nearest(&self, p: [f64; 2], k: usize, best: &mut [(f64, u32); UvGrid::MAX_K]) -> bool {
+        if k == 0 || k > UvGrid::MAX_K {
+            return false;
         }
         let n = self.n as i64;
         let (ci, cj) = ((p[0] / self.h).floor() as i64, (p[1] / self.h).floor() as i64);
-        let mut best = [(f64::INFINITY, u32::MAX); 8];
+        *best = [(f64::INFINITY, u32::MAX); UvGrid::MAX_K];
         for j in (cj - 1).max(0)..=(cj + 1).min(n - 1) {
-            for i in (ci - 1).max(0)..=(ci + 1).min(n - 1) {
-                let c = (i + n * j) as usize;
-                for &u in &self.items[self.start[c] as usize..self.start[c + 1] as usize] {
-                    let q = uv[u as usize];
+            // the block's three cells of a row are contiguous in the cell order
+            let (i0, i1) = ((ci - 1).max(0), (ci + 1).min(n - 1));
+            if i0 > i1 {
+                continue;
+            }
+            let (a, b) = (self.start[(i0 + n * j) as usize] as usize, self.start[(i1 + n * j) as usize + 1] as usize);
+            {
+                for (&u, q) in self.items[a..b].iter().zip(&self.points[a..b]) {
                     let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
                     if (d, u) < best[k - 1] {
                         let mut t = k - 1;
@@ -499,7 +553,7 @@ impl UvGrid {
         if ci + 1 < n - 1 { r = r.min(x1 - p[0]); }
         if cj - 1 > 0 { r = r.min(p[1] - y0); }
         if cj + 1 < n - 1 { r = r.min(y1 - p[1]); }
-        (best[k - 1].0 <= r * r).then(|| best[..k].to_vec())
+        best[k - 1].0 <= r * r
     }
 }
 
@@ -513,7 +567,7 @@ mod tests {
     fn most_context_first_follows_the_known_samples() {
         use ReliefState::{Known, Unknown};
         let state = [Known, Known, Unknown, Unknown, Unknown];
-        let w = |vs: &[u32]| Window { samples: vs.iter().map(|&v| vec![(v, 1.0f32)]).collect() };
+        let w = |vs: &[u32]| Window { entries: vs.iter().map(|&v| (v, 1.0f32)).collect(), k: 1 };
         // ring order: vertices 2, 3, 4
         let windows = [w(&[3, 4]), w(&[0, 2]), w(&[0, 1])];
         let order = most_context_first(&windows, &[2, 3, 4], &state, 5);
@@ -556,9 +610,10 @@ mod tests {
                     .map(|(i, u)| ((u[0] - p[0]).powi(2) + (u[1] - p[1]).powi(2), i as u32))
                     .collect();
                 brute.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                if let Some(g) = grid.nearest(&uv, p, k) {
+                let mut g = [(0.0, 0); UvGrid::MAX_K];
+                if grid.nearest(p, k, &mut g) {
                     answered += 1;
-                    assert_eq!(g, brute[..k].to_vec(), "query {p:?}, k = {k}");
+                    assert_eq!(g[..k].to_vec(), brute[..k].to_vec(), "query {p:?}, k = {k}");
                 }
             }
         }
