@@ -62,6 +62,10 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Our sparse systems are per hole and small (10⁴ unknowns): faer's own threads only
+    // contended with the rayon work around them (smooth stage 0.04 s alone, 0.10–0.13 s with
+    // faer in parallel, voronoi case). Parallelism comes from holes and synthesis instead.
+    faer::set_global_parallelism(faer::Par::Seq);
     let result = match cli.command {
         Command::Holes { file, json } => cmd_holes(&file, json),
         Command::Convert { input, output, ascii } => cmd_convert(&input, &output, ascii),

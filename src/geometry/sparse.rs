@@ -22,7 +22,7 @@
 use faer::sparse::linalg::LltError as FaerLltError;
 use faer::sparse::linalg::LuError as FaerLuError;
 use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Mat, Side};
 use faer::linalg::solvers::Solve;
 
@@ -60,14 +60,19 @@ pub enum SolveError {
     Backend(String),
 }
 
-/// Checks triplets against `n` and builds the faer matrix (duplicates summed). With
-/// `lower_only`, entries strictly above the diagonal are dropped.
+/// Checks triplets against `n` and builds the faer matrix (duplicates summed, in input order).
+/// With `lower_only`, entries strictly above the diagonal are dropped.
+///
+/// A counting sort by column into contiguous (row, value) pairs, then a stable sort of each
+/// column by row: the bi-Laplacian systems arrive as ~30 duplicate-heavy triplets per row, and
+/// faer's generic constructor (an index sort that reads the triplets indirectly) spent more
+/// time here than in the factorization.
 fn build_matrix(
     n: usize,
     triplets: &[(usize, usize, f64)],
     lower_only: bool,
 ) -> Result<SparseColMat<usize, f64>, SolveError> {
-    let mut entries = Vec::with_capacity(triplets.len());
+    let mut col_start = vec![0usize; n + 1];
     for &(row, col, val) in triplets {
         if row >= n || col >= n {
             return Err(SolveError::IndexOutOfRange { row, col, n });
@@ -75,13 +80,40 @@ fn build_matrix(
         if !val.is_finite() {
             return Err(SolveError::NonFiniteEntry { row, col });
         }
-        if lower_only && row < col {
-            continue;
+        if !(lower_only && row < col) {
+            col_start[col + 1] += 1;
         }
-        entries.push(Triplet::new(row, col, val));
     }
-    SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &entries)
-        .map_err(|e| SolveError::Backend(format!("{e:?}")))
+    for c in 0..n {
+        col_start[c + 1] += col_start[c];
+    }
+    let mut next = col_start.clone();
+    let mut pairs = vec![(0usize, 0.0f64); col_start[n]];
+    for &(row, col, val) in triplets {
+        if !(lower_only && row < col) {
+            pairs[next[col]] = (row, val);
+            next[col] += 1;
+        }
+    }
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    let mut row_idx = Vec::with_capacity(pairs.len());
+    let mut values = Vec::with_capacity(pairs.len());
+    col_ptr.push(0usize);
+    for c in 0..n {
+        let column = &mut pairs[col_start[c]..col_start[c + 1]];
+        column.sort_by_key(|p| p.0);
+        for &(row, val) in column.iter() {
+            if row_idx.len() > col_ptr[c] && row_idx.last() == Some(&row) {
+                *values.last_mut().expect("a row was pushed") += val;
+            } else {
+                row_idx.push(row);
+                values.push(val);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+    Ok(SparseColMat::new(symbolic, values))
 }
 
 fn check_rhs(rhs: &[f64], expected: usize) -> Result<(), SolveError> {
