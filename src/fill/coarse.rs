@@ -6,7 +6,8 @@
 //! `min Σ|Lc·x|²/A + (1/t)·Σ_region A·|x − O|²`, rim fixed, the fill's vertices free and without
 //! data: the region is low-passed with gain `1/(1 + t·κ⁴)` (a sphere's curvature is kept, relief
 //! at the window scale is damped to ≈5 %, `t` tied to the window) and the fill is the smooth
-//! continuation of the low-passed surroundings, loop included — no step between the two.
+//! continuation of the low-passed surroundings, loop included — no step between the two; the
+//! fill is then faired again with the low-passed region fixed.
 //! `Explicit`: the thesis' curvature flow `P ← P + λ·L̂(P)` with normalized cotangent weights,
 //! the rim fixed and the hole loop smoothed as a curve over its two boundary neighbours with
 //! `1/|e|` weights (motion along the surface normal, so the loop does not shrink); then the fill
@@ -55,6 +56,15 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
             let free: Vec<bool> = (0..all.len()).map(|v| v >= nr || !on_rim[v]).collect();
             let weights: Vec<f64> = (0..all.len()).map(|v| if v < nr { 1.0 / t } else { 0.0 }).collect();
             fair_with_data_weights(&mut all, &dom.faces, &free, &weights)?;
+            // The joint solve's fill is a membrane that also pulls on the region around the
+            // loop; re-fairing it from the smooth fill's positions with the whole low-passed
+            // region fixed (loop and outer ring: tangent continuity with S) keeps more of a
+            // curved surface's shape. With the synthesized relief zeroed (S alone), drift_rms
+            // bunny 1.024 → 0.930, dragon 0.111 → 0.097, cylinder 0.334 → 0.299, igea
+            // 0.375 → 0.399, sphere-hex 0.133 → 0.140.
+            all[nr..].copy_from_slice(&dom.positions[nr..]);
+            let fill_only: Vec<bool> = (0..all.len()).map(|v| v >= nr).collect();
+            fair_patch(&mut all, &dom.faces, &fill_only)?;
             return Ok(all);
         }
         SmoothingMethod::Explicit => {
