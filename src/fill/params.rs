@@ -129,11 +129,12 @@ pub struct Signature {
     /// Weight w of the normal term in the mixed metric, in [0, 1].
     pub weight: f64,
     /// Strength λ ≥ 0 of the histogram term, which penalizes candidates whose relief value
-    /// the hole already holds more of than the exemplars do (0 = off, the default). At λ = 1,
-    /// on 21 holes of the public patterned cases it raised the mean detail_ratio_hp from 0.78
-    /// to 0.85 and the mean pattern ratio from 0.735 to 0.782, and ended a flat fill on a
-    /// random-domes hole; but it made relief cost shape on the scans (drift_rms bunny 0.93 →
-    /// 1.02, dragon 0.17 → 0.24, their smooth fills 0.84 and 0.11), so it is not the default.
+    /// the hole already holds more of than the exemplars do (0 = off, the default). At λ = 0.5,
+    /// on 21 holes of the public patterned cases it raises the mean pattern ratio from 0.77 to
+    /// 0.82 and the mean detail_ratio_hp from 0.76 to 0.83, and ends a flat fill on a
+    /// random-domes hole; but it makes relief cost shape on the scans (drift_rms bunny 0.93 →
+    /// 0.96, dragon 0.05 → 0.24, their smooth fills 0.84 and 0.11), so it is not the default
+    /// (README, Decisions).
     pub histogram: f64,
 }
 
@@ -163,11 +164,10 @@ pub enum Order {
     #[default]
     Spiral,
     /// Most known context first: the next vertex is the one whose window has the most samples
-    /// on known relief. With fast search, on 21 holes (the public patterned cases plus two
-    /// more cut from each truth) it raised the mean pattern ratio from 0.735 to 0.793 and ended
-    /// a near-flat fill on one random-domes hole, but with exact search it lowered voronoi and
-    /// random-domes, and it sank the bunny scan's fill (drift_rms 0.93 → 1.06, its smooth fill
-    /// 0.84).
+    /// on known relief. Not the default: on 21 holes (the public patterned cases plus two more
+    /// cut from each truth) it leaves the mean pattern ratio where it is (0.773 → 0.777) and
+    /// sinks the bunny scan's fill (drift_rms 0.93 → 1.03, its smooth fill 0.84); README,
+    /// Decisions.
     Context,
 }
 
