@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
 """More holes from the public cases' truths, for less noisy comparisons than one hole per pattern.
 
-    python3 bench/cut_holes.py OUT_DIR        (then: bench/cases.py --set OUT_DIR)
+    python3 bench/cut_holes.py OUT_DIR          (then: bench/cases.py --set OUT_DIR)
+    python3 bench/cut_holes.py --scans OUT_DIR  (four holes around each scan's public hole)
+    python3 bench/cut_holes.py --four OUT_DIR   (four holes per patterned case instead of two)
 
 For each patterned synthetic case, cuts two new disk holes of the case's radius from its
 complete truth, centred 0.7 and 0.6 radii away from the public hole along the surface's local
 axes: faces with a vertex inside the disk are removed and unused vertices dropped (input
 vertices keep the truth's order, as in the public cases). Each new case has input.ply, a link
-to the truth, and the case's meta.json with the new hole.
+to the truth, and the case's meta.json with the new hole. With --scans, the scans instead get
+four new holes each, centred 1.2 radii from the public hole in four directions: one hole per
+scan makes the scans' drift (relief vs smooth) a coin toss.
 """
 import sys, json, os
 import numpy as np
@@ -15,15 +19,23 @@ here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 import meshlib  # noqa: E402
 src = os.path.join(here, '..', '..', 'shared', 'data', 'cases')
-dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+args = [a for a in sys.argv[1:] if a not in ('--scans', '--four')]
+scans = '--scans' in sys.argv[1:]
+dst = args[0] if args else sys.exit(__doc__)
 cases=['cylinder-ridges','plane-bricks-2holes','plane-bumps-square','plane-noise-band','plane-random-domes','plane-voronoi-cells','sphere-hex-domes']
+offsets=[(0.7,-0.6),(-0.6,0.7)]
+if '--four' in sys.argv[1:]:
+    offsets += [(0.65,0.65),(-0.65,-0.65)]
+if scans:
+    cases=['scan-bunny-flank','scan-dragon-body','scan-igea-bun']
+    offsets=[(1.2,0.0),(0.0,1.2),(-1.2,0.0),(0.0,-1.2)]
 for c in cases:
     meta=json.load(open(f'{src}/{c}/meta.json'))
     V,F=meshlib.read_mesh(f'{src}/{c}/truth.ply')[:2]; V=np.asarray(V,float); F=np.asarray(F,int)
     h=meta['holes'][0]; c0=np.array(h['center']); r=h['radius']
     near=np.linalg.norm(V-c0,axis=1)<2*r
     P=V[near]-V[near].mean(0); _,_,vt=np.linalg.svd(P,full_matrices=False)
-    for k,(a,b) in enumerate([(0.7,-0.6),(-0.6,0.7)]):
+    for k,(a,b) in enumerate(offsets):
         target=c0+r*(a*vt[0]+b*vt[1])
         ci=int(np.argmin(np.linalg.norm(V-target,axis=1))); cc=V[ci]
         d=np.linalg.norm(V-cc,axis=1)
