@@ -897,7 +897,7 @@ components:
               description: Strength of the histogram term (0 = off), which steers the hole's relief values toward the exemplars' distribution.
               minimum: 0
               maximum: 10
-              default: 0
+              default: 0.75
         search:
           type: string
           enum: [fast, exact]
@@ -945,7 +945,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0}
+          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
           search: fast
           order: spiral
           output: {format: null, binary: true}
@@ -992,7 +992,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0}
+          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
           search: fast
           order: spiral
           output: {format: null, binary: true}

@@ -125,7 +125,8 @@ fn relief_output_is_identical_with_1_and_4_threads() {
     assert_eq!(bits(&a.mesh), bits(&b.mesh));
 }
 
-/// The synthesis options (most-known-context order, histogram term) still continue the domes.
+/// The synthesis options (most-known-context order, the histogram term off) still continue the
+/// domes.
 #[test]
 fn synthesis_options_continue_the_domes() {
     use meshmend::fill::params::{Order, Signature};
@@ -134,7 +135,7 @@ fn synthesis_options_continue_the_domes() {
     let (_, _, s_corr) = relief_stats(&input, &smooth.mesh, domes);
     let options = [
         FillParams { order: Order::Context, ..FillParams::default() },
-        FillParams { signature: Signature { histogram: 1.0, ..Signature::default() }, ..FillParams::default() },
+        FillParams { signature: Signature { histogram: 0.0, ..Signature::default() }, ..FillParams::default() },
     ];
     for params in options {
         let out = fill_with(&input, &params);

@@ -129,18 +129,17 @@ pub struct Signature {
     /// Weight w of the normal term in the mixed metric, in [0, 1].
     pub weight: f64,
     /// Strength λ ≥ 0 of the histogram term, which penalizes candidates whose relief value
-    /// the hole already holds more of than the exemplars do (0 = off, the default). At λ = 0.5,
-    /// on 21 holes of the public patterned cases it raises the mean pattern ratio from 0.77 to
-    /// 0.82 and the mean detail_ratio_hp from 0.76 to 0.83, and ends a flat fill on a
-    /// random-domes hole; but it makes relief cost shape on the scans (drift_rms bunny 0.93 →
-    /// 0.96, dragon 0.05 → 0.24, their smooth fills 0.84 and 0.11), so it is not the default
-    /// (README, Decisions).
+    /// the hole already holds more of than the exemplars do (0 = off). Default 0.75: on 35
+    /// holes of the public patterned cases (bench/cut_holes.py --four) it raises the mean
+    /// pattern ratio from 0.764 to 0.786 and detail_ratio_hp from 0.750 to 0.806, and ends a
+    /// flat fill on a random-domes hole; on 15 scan holes the fills' shape stays where it was
+    /// (mean drift_rms 0.447 → 0.454, smooth fills 0.491). README, Decisions.
     pub histogram: f64,
 }
 
 impl Default for Signature {
     fn default() -> Self {
-        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.0 }
+        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.75 }
     }
 }
 
