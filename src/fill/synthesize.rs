@@ -441,12 +441,10 @@ fn most_context_first(windows: &[Window], hole_order: &[u32], state: &[ReliefSta
     let mut count = vec![0u32; windows.len()];
     for (oi, w) in windows.iter().enumerate() {
         for smp in w.samples().flatten() {
-            {
-                let u = smp[0].0;
-                refs[fill[u as usize] as usize] = oi as u32;
-                fill[u as usize] += 1;
-                count[oi] += (state[u as usize] == ReliefState::Known) as u32;
-            }
+            let u = smp[0].0;
+            refs[fill[u as usize] as usize] = oi as u32;
+            fill[u as usize] += 1;
+            count[oi] += (state[u as usize] == ReliefState::Known) as u32;
         }
     }
     let mut heap: BinaryHeap<(u32, Reverse<usize>)> = (0..windows.len()).map(|oi| (count[oi], Reverse(oi))).collect();
@@ -528,17 +526,15 @@ impl UvGrid {
                 continue;
             }
             let (a, b) = (self.start[(i0 + n * j) as usize] as usize, self.start[(i1 + n * j) as usize + 1] as usize);
-            {
-                for (&u, q) in self.items[a..b].iter().zip(&self.points[a..b]) {
-                    let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
-                    if (d, u) < best[k - 1] {
-                        let mut t = k - 1;
-                        while t > 0 && (d, u) < best[t - 1] {
-                            best[t] = best[t - 1];
-                            t -= 1;
-                        }
-                        best[t] = (d, u);
+            for (&u, q) in self.items[a..b].iter().zip(&self.points[a..b]) {
+                let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                if (d, u) < best[k - 1] {
+                    let mut t = k - 1;
+                    while t > 0 && (d, u) < best[t - 1] {
+                        best[t] = best[t - 1];
+                        t -= 1;
                     }
+                    best[t] = (d, u);
                 }
             }
         }
