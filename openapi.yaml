@@ -577,7 +577,7 @@ components:
           $ref: '#/components/schemas/State'
         stage:
           type: [string, 'null']
-          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
+          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `height_match`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
         progress:
           type: number
           minimum: 0
@@ -918,6 +918,10 @@ components:
             binary:
               type: boolean
               default: true
+        height_match:
+          type: boolean
+          default: true
+          description: Relief mode - after the reconstruction, quantile-match the fill's relief heights to the surroundings' (centred on the fill's mean, ramped in over one window from the boundary).
         debug_intermediates:
           type: boolean
           default: false
@@ -949,6 +953,7 @@ components:
           search: fast
           order: spiral
           output: {format: null, binary: true}
+          height_match: true
           debug_intermediates: false
         input:
           name: scan-01.ply
@@ -996,6 +1001,7 @@ components:
           search: fast
           order: spiral
           output: {format: null, binary: true}
+          height_match: true
           debug_intermediates: false
         input:
           name: scan-01.ply

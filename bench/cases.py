@@ -57,4 +57,5 @@ for n in names:
     def f(v):
         return f"{v:12.3f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v).rjust(12)
     print(n.ljust(22) + f(fill_s) + ("ok" if gates else "FAIL").rjust(13) + "".join(f(d.get(k)) for k in keys), flush=True)
+    d["fill_s"] = fill_s
     json.dump(d, open(out + ".score.json", "w"), indent=1)

@@ -2,6 +2,7 @@
 
 pub mod coarse;
 pub mod fair;
+pub mod height_match;
 pub mod offset;
 pub mod params;
 pub mod reconstruct;
@@ -44,6 +45,7 @@ pub enum Stage {
     Synthesize,
     Highpass,
     Reconstruct,
+    HeightMatch,
     Relax,
     Assemble,
 }
@@ -63,6 +65,7 @@ impl Stage {
             Stage::Synthesize => "synthesize",
             Stage::Highpass => "highpass",
             Stage::Reconstruct => "reconstruct",
+            Stage::HeightMatch => "height_match",
             Stage::Relax => "relax",
             Stage::Assemble => "assemble",
         }

@@ -186,7 +186,7 @@ impl Default for Output {
 }
 
 /// Every fill parameter. Unknown fields are rejected.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FillParams {
     pub mode: Mode,
@@ -199,8 +199,30 @@ pub struct FillParams {
     pub search: Search,
     pub order: Order,
     pub output: Output,
+    /// Quantile-match the fill's relief heights above S to the surroundings' after the
+    /// reconstruction (relief mode; [`super::height_match`]). Default on: on 35 patterned
+    /// holes it raises the mean detail_ratio_hp from 0.806 to 0.841 (holes below 0.8: 19 →
+    /// 10) and the mean pattern ratio from 0.786 to 0.799; README, Decisions.
+    pub height_match: bool,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,
+}
+
+impl Default for FillParams {
+    fn default() -> Self {
+        FillParams {
+            mode: Mode::default(),
+            holes: HoleSelection::default(),
+            offset_radius: None,
+            smoothing: Smoothing::default(),
+            signature: Signature::default(),
+            search: Search::default(),
+            order: Order::default(),
+            output: Output::default(),
+            height_match: true,
+            debug_intermediates: false,
+        }
+    }
 }
 
 /// A parameter value outside its documented range.

@@ -1,0 +1,167 @@
+//! Relief height matching after the reconstruction (an addition to DESIGN §2.8).
+//!
+//! The synthesized Laplacians integrate into relief that is, on average, a fifth lower than
+//! the surroundings' (a patchwork of sources from different phases partly cancels), with the
+//! odd spike where many neighbours copied the same curvature. The fill's heights above S are
+//! therefore quantile-matched to the exemplar region's heights above S (histogram matching as
+//! in Heeger & Bergen's texture synthesis): the fill's k-th smallest height takes the exemplars'
+//! height at the same quantile. Two restrictions keep the shape and the seam:
+//! - the exemplar distribution is centred on the fill's own mean height, so the low
+//!   frequencies stay where the drift control of the reconstruction put them (matching the
+//!   mean too sank or lifted whole fills on the scans: mean drift_rms on 15 scan holes 0.454 →
+//!   0.535);
+//! - the correction ramps in from zero at the loop to full strength one window inside the
+//!   hole, so the rows of the fill next to the original surface do not step (without the ramp
+//!   the cylinder's seam angle rose by 10°).
+
+use std::collections::VecDeque;
+
+use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
+
+/// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` so that the
+/// fill's heights `(x − s)·n` follow the distribution of the exemplar heights `(o − s)·n` over
+/// the region vertices with `exemplar[v]`, centred on the fill's mean; the change is scaled by
+/// `min(1, ring / ramp_rings)`, `ring` being the vertex's edge distance from `hole_loop`.
+/// Deterministic: ties are broken by vertex index. Returns the RMS height change.
+#[allow(clippy::too_many_arguments)]
+pub fn match_relief_heights(
+    x: &mut [Vec3],
+    s: &[Vec3],
+    o: &[Vec3],
+    normals: &[Vec3],
+    topo: &Topology,
+    n_region: usize,
+    hole_loop: &[u32],
+    exemplar: &[bool],
+    ramp_rings: usize,
+) -> f64 {
+    let nd = x.len();
+    let mut ex: Vec<f64> = (0..n_region).filter(|&v| exemplar[v]).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
+    if ex.is_empty() || nd == n_region {
+        return 0.0;
+    }
+    ex.sort_by(|a, b| a.total_cmp(b));
+    let mut fill: Vec<(f64, usize)> = (n_region..nd).map(|v| ((x[v] - s[v]).dot(&normals[v]), v)).collect();
+    fill.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let (ne, m) = (ex.len(), fill.len());
+    let shift = fill.iter().map(|f| f.0).sum::<f64>() / m as f64 - ex.iter().sum::<f64>() / ne as f64;
+    let ring = rings_from_loop(topo, n_region, hole_loop);
+    let mut change2 = 0.0;
+    for (rank, &(h, v)) in fill.iter().enumerate() {
+        // the exemplars' height at this rank's quantile, linearly interpolated
+        let q = ((rank as f64 + 0.5) / m as f64 * ne as f64 - 0.5).clamp(0.0, (ne - 1) as f64);
+        let i0 = q.floor() as usize;
+        let i1 = (i0 + 1).min(ne - 1);
+        let f = q - i0 as f64;
+        let target = ex[i0] * (1.0 - f) + ex[i1] * f + shift;
+        let beta = if ramp_rings == 0 { 1.0 } else { ring[v].min(ramp_rings) as f64 / ramp_rings as f64 };
+        let dh = beta * (target - h);
+        x[v] += normals[v] * dh;
+        change2 += dh * dh;
+    }
+    (change2 / m as f64).sqrt()
+}
+
+/// Edge distance of every fill vertex (`≥ n_region`) from the loop (0 on the loop;
+/// `usize::MAX` for vertices the walk does not reach).
+fn rings_from_loop(topo: &Topology, n_region: usize, hole_loop: &[u32]) -> Vec<usize> {
+    let mut ring = vec![usize::MAX; topo.vertex_count()];
+    let mut queue = VecDeque::new();
+    for &l in hole_loop {
+        ring[l as usize] = 0;
+        queue.push_back(l);
+    }
+    while let Some(v) = queue.pop_front() {
+        for u in topo.neighbors(v) {
+            if u as usize >= n_region && ring[u as usize] == usize::MAX {
+                ring[u as usize] = ring[v as usize] + 1;
+                queue.push_back(u);
+            }
+        }
+    }
+    ring
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generate::square_grid;
+
+    /// A plane grid whose inner disk is the "fill": the exemplar ring carries heights
+    /// `sin`-distributed, the fill the same pattern at half the amplitude plus an offset.
+    #[test]
+    fn fill_heights_take_the_exemplar_distribution_and_keep_their_mean() {
+        let m = square_grid(40, 40, 1.0);
+        let n = m.positions.len();
+        let centre = Vec3::new(20.0, 20.0, 0.0);
+        // renumber: region (outside radius 10) first, then fill
+        let inside: Vec<bool> = m.positions.iter().map(|p| (p - centre).norm() < 10.0).collect();
+        let mut order: Vec<usize> = (0..n).filter(|&v| !inside[v]).collect();
+        let n_region = order.len();
+        order.extend((0..n).filter(|&v| inside[v]));
+        let mut new_of = vec![0u32; n];
+        for (i, &v) in order.iter().enumerate() {
+            new_of[v] = i as u32;
+        }
+        let faces: Vec<[u32; 3]> = m.faces.iter().map(|f| f.map(|v| new_of[v as usize])).collect();
+        let topo = Topology::build(n, &faces).unwrap();
+        let s: Vec<Vec3> = order.iter().map(|&v| m.positions[v]).collect();
+        let height = |p: &Vec3| (p.x * 0.7).sin() * (p.y * 0.9).cos();
+        let o: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * height(p)).collect();
+        let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * (0.5 * height(p) + 0.2)).collect();
+        let normals = vec![Vec3::z(); n];
+        let hole_loop: Vec<u32> =
+            (0..n_region as u32).filter(|&v| topo.neighbors(v).iter().any(|&u| u as usize >= n_region)).collect();
+        let exemplar: Vec<bool> = (0..n).map(|v| v < n_region).collect();
+        let before: Vec<Vec3> = x.clone();
+        let rms = match_relief_heights(&mut x, &s, &o, &normals, &topo, n_region, &hole_loop, &exemplar, 0);
+        assert!(rms > 0.1, "the half-amplitude fill must change, rms {rms}");
+        let h: Vec<f64> = (n_region..n).map(|v| x[v].z - s[v].z).collect();
+        let mean = h.iter().sum::<f64>() / h.len() as f64;
+        let mean_before = (n_region..n).map(|v| before[v].z - s[v].z).sum::<f64>() / h.len() as f64;
+        assert!((mean - mean_before).abs() < 1e-2, "mean kept: {mean_before} → {mean}");
+        let std = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let ex: Vec<f64> = (0..n_region).map(|v| o[v].z - s[v].z).collect();
+        assert!((std(&h) / std(&ex) - 1.0).abs() < 0.05, "spread matched: {} vs {}", std(&h), std(&ex));
+        // heights keep their order (a monotone map)
+        for a in n_region..n {
+            for b in n_region..n {
+                if before[a].z - s[a].z < before[b].z - s[b].z - 1e-12 {
+                    assert!(x[a].z - s[a].z <= x[b].z - s[b].z + 1e-12);
+                }
+            }
+        }
+        // only heights change, and the region is untouched
+        for v in 0..n {
+            assert_eq!((x[v].x, x[v].y), (before[v].x, before[v].y));
+            if v < n_region {
+                assert_eq!(x[v], before[v]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_ramp_leaves_the_first_ring_nearly_in_place() {
+        // a strip: region row 0..2, fill rows beyond; ramp of 4 rings
+        let m = square_grid(10, 10, 1.0);
+        let n = m.positions.len();
+        let topo = Topology::build(n, &m.faces).unwrap();
+        let row = |v: usize| (m.positions[v].y).round() as usize;
+        // region = rows 0..=1 (indices come first in grid order), fill = the rest
+        let n_region = (0..n).filter(|&v| row(v) <= 1).count();
+        assert!((0..n_region).all(|v| row(v) <= 1), "grid numbers rows first");
+        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 1).collect();
+        let s = m.positions.clone();
+        let o: Vec<Vec3> = s.iter().enumerate().map(|(v, p)| p + Vec3::z() * if v % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let mut x = s.clone();
+        let exemplar = vec![true; n];
+        match_relief_heights(&mut x, &s, &o, &vec![Vec3::z(); n], &topo, n_region, &hole_loop, &exemplar, 4);
+        let max_dz = |r: usize| (0..n).filter(|&v| row(v) == r).map(|v| (x[v].z - s[v].z).abs()).fold(0.0, f64::max);
+        assert!(max_dz(2) <= 0.25 + 1e-12, "first fill ring moves at most a quarter: {}", max_dz(2));
+        assert!(max_dz(6) > 0.5, "beyond the ramp the full correction applies: {}", max_dz(6));
+    }
+}
