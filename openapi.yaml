@@ -922,6 +922,11 @@ components:
           type: boolean
           default: true
           description: Relief mode - after the reconstruction, quantile-match the fill's relief heights to the surroundings' (centred on the fill's mean, ramped in over one window from the boundary).
+        loop_relief:
+          type: string
+          description: Relief mode - the hole boundary's relief (the seam's target) is the mean of its neighbours' (`neighbours`) or synthesized like a hole vertex (`synthesized`; continues patterns better, costs scans some shape).
+          enum: [neighbours, synthesized]
+          default: neighbours
         debug_intermediates:
           type: boolean
           default: false
@@ -954,6 +959,7 @@ components:
           order: spiral
           output: {format: null, binary: true}
           height_match: true
+          loop_relief: neighbours
           debug_intermediates: false
         input:
           name: scan-01.ply
@@ -1002,6 +1008,7 @@ components:
           order: spiral
           output: {format: null, binary: true}
           height_match: true
+          loop_relief: neighbours
           debug_intermediates: false
         input:
           name: scan-01.ply

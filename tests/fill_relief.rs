@@ -126,7 +126,7 @@ fn relief_output_is_identical_with_1_and_4_threads() {
 }
 
 /// The synthesis options (most-known-context order, the histogram term off, no height
-/// matching) still continue the domes.
+/// matching, the loop's relief synthesized) still continue the domes.
 #[test]
 fn synthesis_options_continue_the_domes() {
     use meshmend::fill::params::{Order, Signature};
@@ -137,12 +137,13 @@ fn synthesis_options_continue_the_domes() {
         FillParams { order: Order::Context, ..FillParams::default() },
         FillParams { signature: Signature { histogram: 0.0, ..Signature::default() }, ..FillParams::default() },
         FillParams { height_match: false, ..FillParams::default() },
+        FillParams { loop_relief: meshmend::fill::params::LoopRelief::Synthesized, ..FillParams::default() },
     ];
     for params in options {
         let out = fill_with(&input, &params);
         check_closed_and_untouched(&input, &out.mesh);
         let (rms, truth_rms, corr) = relief_stats(&input, &out.mesh, domes);
-        eprintln!("order {:?}, histogram {}, height match {}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram, params.height_match);
+        eprintln!("order {:?}, histogram {}, height match {}, loop {:?}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram, params.height_match, params.loop_relief);
         assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
         assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
     }

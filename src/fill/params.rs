@@ -170,6 +170,22 @@ pub enum Order {
     Context,
 }
 
+/// Where the hole loop's relief (the target of the seam rows, DESIGN §2.8) comes from. The
+/// loop's own Laplacian is one-sided, so it is no data (§2.5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LoopRelief {
+    /// The mean of its neighbours' relief (the surface's on one side, the synthesized on the
+    /// other). Default: it keeps the scans' shape.
+    #[default]
+    Neighbours,
+    /// Synthesized like a hole vertex, first. On 35 patterned holes it raises the mean pattern
+    /// ratio from 0.799 to 0.817 and lowers the mean drift_ratio from 0.303 to 0.262, but on
+    /// 15 scan holes the mean drift_rms rises from 0.460 to 0.476 (smooth fills 0.491) and 4
+    /// holes instead of 2 lie above smooth + 0.1; README, Decisions.
+    Synthesized,
+}
+
 /// Output file options.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -204,6 +220,7 @@ pub struct FillParams {
     /// holes it raises the mean detail_ratio_hp from 0.806 to 0.841 (holes below 0.8: 19 →
     /// 10) and the mean pattern ratio from 0.786 to 0.799; README, Decisions.
     pub height_match: bool,
+    pub loop_relief: LoopRelief,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,
 }
@@ -220,6 +237,7 @@ impl Default for FillParams {
             order: Order::default(),
             output: Output::default(),
             height_match: true,
+            loop_relief: LoopRelief::default(),
             debug_intermediates: false,
         }
     }

@@ -11,7 +11,7 @@ use super::coarse::coarse_surface;
 use super::height_match::match_relief_heights;
 use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
 use super::offset::{Domain, offset_domain};
-use super::params::FillParams;
+use super::params::{FillParams, LoopRelief};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
 use super::{Stage, StageTime};
@@ -119,10 +119,17 @@ pub fn relief_fill(
     for &v in dom.hole_loop.iter().chain(&dom.rim) {
         state[v as usize] = ReliefState::Invalid;
     }
+    // Or, with `loop_relief: synthesized`, the loop's full-ring relief is synthesized first.
+    let loop_syn = params.loop_relief == LoopRelief::Synthesized;
+    if loop_syn {
+        for &v in &dom.hole_loop {
+            state[v as usize] = ReliefState::Unknown;
+        }
+    }
     let relief: Vec<Vec3> = (0..nd)
         .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
         .collect();
-    let order = hole_order(&dom);
+    let order = if loop_syn { dom.hole_loop.iter().copied().chain(hole_order(&dom)).collect() } else { hole_order(&dom) };
     // A narrow region (a small hole, a surface that runs out) may hold no complete window of
     // the requested size: shrink the window, and say so.
     let mut signature = params.signature.clone();
@@ -156,9 +163,14 @@ pub fn relief_fill(
         for v in nr..nd {
             synth_relief[v] -= low[v];
         }
+        if loop_syn {
+            for &l in &dom.hole_loop {
+                synth_relief[l as usize] -= low[l as usize];
+            }
+        }
         // The loop's relief (the target of the seam rows): the mean of its neighbours', the
         // surface's on one side and the synthesized on the other.
-        for &l in &dom.hole_loop {
+        for &l in dom.hole_loop.iter().filter(|_| !loop_syn) {
             let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
             if !nb.is_empty() {
                 synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
