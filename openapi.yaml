@@ -577,7 +577,7 @@ components:
           $ref: '#/components/schemas/State'
         stage:
           type: [string, 'null']
-          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `height_match`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
+          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `heights`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
         progress:
           type: number
           minimum: 0
@@ -918,6 +918,10 @@ components:
             binary:
               type: boolean
               default: true
+        copy_heights:
+          type: boolean
+          default: true
+          description: Relief mode - after the reconstruction, give each hole vertex the height of the surface vertex it was synthesized from (centred on the fill's mean, ramped in over one window from the boundary).
         height_match:
           type: boolean
           default: true
@@ -958,6 +962,7 @@ components:
           search: fast
           order: spiral
           output: {format: null, binary: true}
+          copy_heights: true
           height_match: true
           loop_relief: neighbours
           debug_intermediates: false
@@ -1007,6 +1012,7 @@ components:
           search: fast
           order: spiral
           output: {format: null, binary: true}
+          copy_heights: true
           height_match: true
           loop_relief: neighbours
           debug_intermediates: false

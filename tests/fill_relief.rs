@@ -125,8 +125,8 @@ fn relief_output_is_identical_with_1_and_4_threads() {
     assert_eq!(bits(&a.mesh), bits(&b.mesh));
 }
 
-/// The synthesis options (most-known-context order, the histogram term off, no height
-/// matching, the loop's relief synthesized) still continue the domes.
+/// The synthesis options (most-known-context order, the histogram term off, integrated heights
+/// alone or only matched, the loop's relief synthesized) still continue the domes.
 #[test]
 fn synthesis_options_continue_the_domes() {
     use meshmend::fill::params::{Order, Signature};
@@ -136,14 +136,15 @@ fn synthesis_options_continue_the_domes() {
     let options = [
         FillParams { order: Order::Context, ..FillParams::default() },
         FillParams { signature: Signature { histogram: 0.0, ..Signature::default() }, ..FillParams::default() },
-        FillParams { height_match: false, ..FillParams::default() },
+        FillParams { copy_heights: false, height_match: false, ..FillParams::default() },
+        FillParams { copy_heights: false, ..FillParams::default() },
         FillParams { loop_relief: meshmend::fill::params::LoopRelief::Synthesized, ..FillParams::default() },
     ];
     for params in options {
         let out = fill_with(&input, &params);
         check_closed_and_untouched(&input, &out.mesh);
         let (rms, truth_rms, corr) = relief_stats(&input, &out.mesh, domes);
-        eprintln!("order {:?}, histogram {}, height match {}, loop {:?}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram, params.height_match, params.loop_relief);
+        eprintln!("order {:?}, histogram {}, copy {}, match {}, loop {:?}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram, params.copy_heights, params.height_match, params.loop_relief);
         assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
         assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
     }
@@ -171,7 +172,7 @@ fn progress_names_each_stage_of_a_hole() {
     let seen = ctl.0.into_inner().unwrap();
     let expected = [
         "select", "triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize",
-        "highpass", "reconstruct", "height_match", "relax", "coarse_fill", "assemble",
+        "highpass", "reconstruct", "heights", "relax", "coarse_fill", "assemble",
     ];
     assert_eq!(seen, expected);
 }

@@ -2,7 +2,7 @@
 
 pub mod coarse;
 pub mod fair;
-pub mod height_match;
+pub mod heights;
 pub mod offset;
 pub mod params;
 pub mod reconstruct;
@@ -45,7 +45,7 @@ pub enum Stage {
     Synthesize,
     Highpass,
     Reconstruct,
-    HeightMatch,
+    Heights,
     Relax,
     Assemble,
 }
@@ -65,7 +65,7 @@ impl Stage {
             Stage::Synthesize => "synthesize",
             Stage::Highpass => "highpass",
             Stage::Reconstruct => "reconstruct",
-            Stage::HeightMatch => "height_match",
+            Stage::Heights => "heights",
             Stage::Relax => "relax",
             Stage::Assemble => "assemble",
         }

@@ -215,8 +215,15 @@ pub struct FillParams {
     pub search: Search,
     pub order: Order,
     pub output: Output,
+    /// Give each hole vertex the height above S of the exemplar vertex it was synthesized from,
+    /// after the reconstruction (relief mode; centred and ramped in, [`super::heights`]).
+    /// Default on: with `height_match`, on 35 patterned holes the mean pattern ratio rises
+    /// from 0.799 to 0.822 and detail_ratio_hp from 0.841 to 0.890 (holes below 0.85 / 0.8:
+    /// 18 / 10 → 15 / 4); on 15 scan holes the mean drift_rms goes from 0.460 to 0.464
+    /// (smooth fills 0.491), above smooth + 0.1: 2 → 3. README, Decisions.
+    pub copy_heights: bool,
     /// Quantile-match the fill's relief heights above S to the surroundings' after the
-    /// reconstruction (relief mode; [`super::height_match`]). Default on: on 35 patterned
+    /// reconstruction (relief mode; [`super::heights`]). Default on: on 35 patterned
     /// holes it raises the mean detail_ratio_hp from 0.806 to 0.841 (holes below 0.8: 19 →
     /// 10) and the mean pattern ratio from 0.786 to 0.799; README, Decisions.
     pub height_match: bool,
@@ -236,6 +243,7 @@ impl Default for FillParams {
             search: Search::default(),
             order: Order::default(),
             output: Output::default(),
+            copy_heights: true,
             height_match: true,
             loop_relief: LoopRelief::default(),
             debug_intermediates: false,

@@ -8,7 +8,7 @@ use std::time::Instant;
 use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
-use super::height_match::match_relief_heights;
+use super::heights::{copy_source_heights, match_relief_heights};
 use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
@@ -215,14 +215,20 @@ pub fn relief_fill(
     reconstruct(&sys, &delta, reference, mu, &seam_rows, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
     times.push(StageTime { stage: Stage::Reconstruct.name(), seconds: t.elapsed().as_secs_f64() });
 
-    // The integrated relief is lower than the surroundings' and may spike: match its heights'
-    // distribution to the exemplars' (height_match.rs), ramped in over one window.
-    if params.height_match {
-        let t = begin(Stage::HeightMatch)?;
-        let exemplar: Vec<bool> = state.iter().map(|&st| st == ReliefState::Known).collect();
+    // The integrated relief is blurred, lower than the surroundings' and may spike: give the
+    // hole vertices their sources' heights, then match the heights' distribution to the
+    // exemplars' (heights.rs); both centred and ramped in over one window.
+    if params.copy_heights || params.height_match {
+        let t = begin(Stage::Heights)?;
         let ramp_rings = params.signature.size - 1;
-        match_relief_heights(&mut x, &s, &dom.positions, &normals, &dom.topology, nr, &dom.hole_loop, &exemplar, ramp_rings);
-        times.push(StageTime { stage: Stage::HeightMatch.name(), seconds: t.elapsed().as_secs_f64() });
+        if params.copy_heights {
+            copy_source_heights(&mut x, &s, &dom.positions, &normals, &dom.topology, nr, &dom.hole_loop, &synth.sources, ramp_rings);
+        }
+        if params.height_match {
+            let exemplar: Vec<bool> = state.iter().map(|&st| st == ReliefState::Known).collect();
+            match_relief_heights(&mut x, &s, &dom.positions, &normals, &dom.topology, nr, &dom.hole_loop, &exemplar, ramp_rings);
+        }
+        times.push(StageTime { stage: Stage::Heights.name(), seconds: t.elapsed().as_secs_f64() });
     }
 
     let t = begin(Stage::Relax)?;

@@ -1,23 +1,73 @@
-//! Relief height matching after the reconstruction (an addition to DESIGN §2.8).
+//! Relief heights after the reconstruction (additions to DESIGN §2.8).
 //!
-//! The synthesized Laplacians integrate into relief that is, on average, a fifth lower than
-//! the surroundings' (a patchwork of sources from different phases partly cancels), with the
-//! odd spike where many neighbours copied the same curvature. The fill's heights above S are
-//! therefore quantile-matched to the exemplar region's heights above S (histogram matching as
-//! in Heeger & Bergen's texture synthesis): the fill's k-th smallest height takes the exemplars'
-//! height at the same quantile. Two restrictions keep the shape and the seam:
-//! - the exemplar distribution is centred on the fill's own mean height, so the low
-//!   frequencies stay where the drift control of the reconstruction put them (matching the
-//!   mean too sank or lifted whole fills on the scans: mean drift_rms on 15 scan holes 0.454 →
-//!   0.535);
-//! - the correction ramps in from zero at the loop to full strength one window inside the
-//!   hole, so the rows of the fill next to the original surface do not step (without the ramp
-//!   the cylinder's seam angle rose by 10°).
+//! The synthesized Laplacians integrate into relief that is blurred and, on average, lower
+//! than the surroundings' (a patchwork of sources from different phases partly cancels), with
+//! the odd spike where many neighbours copied the same curvature. Two corrections act on the
+//! fill's heights above S, along S's normal (the tangential layout stays the reconstruction's):
+//! 1. [`copy_source_heights`]: each hole vertex takes the height of the exemplar vertex its
+//!    signature matched (the synthesis' source), so features keep their exemplars' sharpness;
+//! 2. [`match_relief_heights`]: the heights are quantile-matched to the exemplar region's
+//!    (histogram matching as in Heeger & Bergen's texture synthesis).
+//!
+//! Both keep the shape and the seam the same way:
+//! - the change is centred (its mean over the fill is zero), so the low frequencies stay
+//!   where the drift control of the reconstruction put them (matching the mean too sank or
+//!   lifted whole fills on the scans: mean drift_rms on 15 scan holes 0.454 → 0.535; copying
+//!   uncentred sank the bunny's fill, drift_rms 0.87 → 1.31);
+//! - the change ramps in from zero at the loop to full strength one window inside the hole,
+//!   so the rows of the fill next to the original surface do not step (without the ramp the
+//!   cylinder's seam angle rose by 10°).
 
 use std::collections::VecDeque;
 
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
+
+/// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` toward the
+/// height above S of its source `sources[v]` (a region vertex; `u32::MAX` or a fill vertex:
+/// left alone), `(o − s)·n` there: by `β·(Δh_v − mean Δh)`, `β = min(1, ring / ramp_rings)`
+/// with `ring` the vertex's edge distance from `hole_loop`. Returns the RMS height change.
+#[allow(clippy::too_many_arguments)]
+pub fn copy_source_heights(
+    x: &mut [Vec3],
+    s: &[Vec3],
+    o: &[Vec3],
+    normals: &[Vec3],
+    topo: &Topology,
+    n_region: usize,
+    hole_loop: &[u32],
+    sources: &[u32],
+    ramp_rings: usize,
+) -> f64 {
+    let nd = x.len();
+    let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
+    let dh: Vec<Option<f64>> = (n_region..nd)
+        .map(|v| {
+            let src = sources[v] as usize;
+            (src < n_region).then(|| height(o, src) - height(x, v))
+        })
+        .collect();
+    let (sum, count) = dh.iter().flatten().fold((0.0, 0usize), |(a, c), d| (a + d, c + 1));
+    if count == 0 {
+        return 0.0;
+    }
+    let mean = sum / count as f64;
+    let ring = rings_from_loop(topo, n_region, hole_loop);
+    let mut change2 = 0.0;
+    for (i, d) in dh.iter().enumerate() {
+        let Some(d) = d else { continue };
+        let v = n_region + i;
+        let step = ramp(ring[v], ramp_rings) * (d - mean);
+        x[v] += normals[v] * step;
+        change2 += step * step;
+    }
+    (change2 / count as f64).sqrt()
+}
+
+/// `min(1, ring / ramp_rings)` (1 without a ramp).
+fn ramp(ring: usize, ramp_rings: usize) -> f64 {
+    if ramp_rings == 0 { 1.0 } else { ring.min(ramp_rings) as f64 / ramp_rings as f64 }
+}
 
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` so that the
 /// fill's heights `(x − s)·n` follow the distribution of the exemplar heights `(o − s)·n` over
@@ -55,8 +105,7 @@ pub fn match_relief_heights(
         let i1 = (i0 + 1).min(ne - 1);
         let f = q - i0 as f64;
         let target = ex[i0] * (1.0 - f) + ex[i1] * f + shift;
-        let beta = if ramp_rings == 0 { 1.0 } else { ring[v].min(ramp_rings) as f64 / ramp_rings as f64 };
-        let dh = beta * (target - h);
+        let dh = ramp(ring[v], ramp_rings) * (target - h);
         x[v] += normals[v] * dh;
         change2 += dh * dh;
     }
@@ -141,6 +190,35 @@ mod tests {
             if v < n_region {
                 assert_eq!(x[v], before[v]);
             }
+        }
+    }
+
+    #[test]
+    fn copied_heights_follow_the_sources_up_to_the_mean() {
+        // a strip: region rows 0..=2, fill rows 3..=9; every fill vertex copies the region
+        // vertex two rows below the loop's row in its column
+        let m = square_grid(9, 9, 1.0);
+        let n = m.positions.len();
+        let topo = Topology::build(n, &m.faces).unwrap();
+        let row = |v: usize| m.positions[v].y.round() as usize;
+        let n_region = (0..n).filter(|&v| row(v) <= 2).count();
+        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 2).collect();
+        let s = m.positions.clone();
+        let h = |v: usize| (m.positions[v].x * 1.3).sin();
+        let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v < n_region { h(v) } else { 0.0 }).collect();
+        let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else { (v % 10) as u32 }).collect();
+        let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
+        let rms = copy_source_heights(&mut x, &s, &o, &vec![Vec3::z(); n], &topo, n_region, &hole_loop, &sources, 0);
+        assert!(rms > 0.3, "heights changed: {rms}");
+        // without a ramp: every fill height = its source's + (mean fill height − mean source height)
+        let mean_src = (n_region..n).map(|v| h(v % 10)).sum::<f64>() / (n - n_region) as f64;
+        for v in n_region..n {
+            let want = h(v % 10) + 0.3 - mean_src;
+            assert!((x[v].z - want).abs() < 1e-12, "vertex {v}: {} vs {want}", x[v].z);
+            assert_eq!((x[v].x, x[v].y), (s[v].x, s[v].y));
+        }
+        for v in 0..n_region {
+            assert_eq!(x[v], s[v] + Vec3::z() * 0.3, "region untouched");
         }
     }
 
