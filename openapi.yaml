@@ -877,7 +877,7 @@ components:
             size:
               type: integer
               enum: [3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31]
-              default: 11
+              default: 13
             k:
               type: integer
               minimum: 1
@@ -958,7 +958,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
+          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
           search: fast
           order: spiral
           output: {format: null, binary: true}
@@ -1008,7 +1008,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 11, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
+          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
           search: fast
           order: spiral
           output: {format: null, binary: true}

@@ -121,7 +121,10 @@ pub enum Metric {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Signature {
-    /// Window size n (odd, 3…31; thesis 11, 13 for near-regular patterns).
+    /// Window size n (odd, 3…31; thesis 11, 13 for near-regular patterns). Default 13: with
+    /// copied heights, on 35 patterned holes it raises the mean pattern ratio from 0.822 (11)
+    /// to 0.848 (15: 0.824) and keeps the scans' shape (15 scan holes' mean drift_rms 0.461,
+    /// 2 above smooth + 0.1; 11: 0.464, 3); README, Decisions.
     pub size: usize,
     /// Nearest vertices interpolated per sample.
     pub k: usize,
@@ -139,7 +142,7 @@ pub struct Signature {
 
 impl Default for Signature {
     fn default() -> Self {
-        Signature { size: 11, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.75 }
+        Signature { size: 13, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.75 }
     }
 }
 
