@@ -23,22 +23,26 @@ use std::collections::VecDeque;
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
+/// What both corrections read: the domain's S and O positions (region vertices
+/// `0..n_region`, then the fill), S's vertex normals, the domain's topology, the hole loop, and
+/// the ramp's length in rings (0 = no ramp).
+#[derive(Clone, Copy)]
+pub struct HeightFrame<'a> {
+    pub s: &'a [Vec3],
+    pub o: &'a [Vec3],
+    pub normals: &'a [Vec3],
+    pub topo: &'a Topology,
+    pub n_region: usize,
+    pub hole_loop: &'a [u32],
+    pub ramp_rings: usize,
+}
+
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` toward the
 /// height above S of its source `sources[v]` (a region vertex; `u32::MAX` or a fill vertex:
 /// left alone), `(o − s)·n` there: by `β·(Δh_v − mean Δh)`, `β = min(1, ring / ramp_rings)`
 /// with `ring` the vertex's edge distance from `hole_loop`. Returns the RMS height change.
-#[allow(clippy::too_many_arguments)]
-pub fn copy_source_heights(
-    x: &mut [Vec3],
-    s: &[Vec3],
-    o: &[Vec3],
-    normals: &[Vec3],
-    topo: &Topology,
-    n_region: usize,
-    hole_loop: &[u32],
-    sources: &[u32],
-    ramp_rings: usize,
-) -> f64 {
+pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> f64 {
+    let HeightFrame { s, o, normals, topo, n_region, hole_loop, ramp_rings } = *frame;
     let nd = x.len();
     let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
     let dh: Vec<Option<f64>> = (n_region..nd)
@@ -74,18 +78,8 @@ fn ramp(ring: usize, ramp_rings: usize) -> f64 {
 /// the region vertices with `exemplar[v]`, centred on the fill's mean; the change is scaled by
 /// `min(1, ring / ramp_rings)`, `ring` being the vertex's edge distance from `hole_loop`.
 /// Deterministic: ties are broken by vertex index. Returns the RMS height change.
-#[allow(clippy::too_many_arguments)]
-pub fn match_relief_heights(
-    x: &mut [Vec3],
-    s: &[Vec3],
-    o: &[Vec3],
-    normals: &[Vec3],
-    topo: &Topology,
-    n_region: usize,
-    hole_loop: &[u32],
-    exemplar: &[bool],
-    ramp_rings: usize,
-) -> f64 {
+pub fn match_relief_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], exemplar: &[bool]) -> f64 {
+    let HeightFrame { s, o, normals, topo, n_region, hole_loop, ramp_rings } = *frame;
     let nd = x.len();
     let mut ex: Vec<f64> = (0..n_region).filter(|&v| exemplar[v]).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
     if ex.is_empty() || nd == n_region {
@@ -164,7 +158,8 @@ mod tests {
             (0..n_region as u32).filter(|&v| topo.neighbors(v).iter().any(|&u| u as usize >= n_region)).collect();
         let exemplar: Vec<bool> = (0..n).map(|v| v < n_region).collect();
         let before: Vec<Vec3> = x.clone();
-        let rms = match_relief_heights(&mut x, &s, &o, &normals, &topo, n_region, &hole_loop, &exemplar, 0);
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        let rms = match_relief_heights(&frame, &mut x, &exemplar);
         assert!(rms > 0.1, "the half-amplitude fill must change, rms {rms}");
         let h: Vec<f64> = (n_region..n).map(|v| x[v].z - s[v].z).collect();
         let mean = h.iter().sum::<f64>() / h.len() as f64;
@@ -208,7 +203,9 @@ mod tests {
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v < n_region { h(v) } else { 0.0 }).collect();
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else { (v % 10) as u32 }).collect();
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
-        let rms = copy_source_heights(&mut x, &s, &o, &vec![Vec3::z(); n], &topo, n_region, &hole_loop, &sources, 0);
+        let normals = vec![Vec3::z(); n];
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        let rms = copy_source_heights(&frame, &mut x, &sources);
         assert!(rms > 0.3, "heights changed: {rms}");
         // without a ramp: every fill height = its source's + (mean fill height − mean source height)
         let mean_src = (n_region..n).map(|v| h(v % 10)).sum::<f64>() / (n - n_region) as f64;
@@ -237,7 +234,9 @@ mod tests {
         let o: Vec<Vec3> = s.iter().enumerate().map(|(v, p)| p + Vec3::z() * if v % 2 == 0 { 1.0 } else { -1.0 }).collect();
         let mut x = s.clone();
         let exemplar = vec![true; n];
-        match_relief_heights(&mut x, &s, &o, &vec![Vec3::z(); n], &topo, n_region, &hole_loop, &exemplar, 4);
+        let normals = vec![Vec3::z(); n];
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 4 };
+        match_relief_heights(&frame, &mut x, &exemplar);
         let max_dz = |r: usize| (0..n).filter(|&v| row(v) == r).map(|v| (x[v].z - s[v].z).abs()).fold(0.0, f64::max);
         assert!(max_dz(2) <= 0.25 + 1e-12, "first fill ring moves at most a quarter: {}", max_dz(2));
         assert!(max_dz(6) > 0.5, "beyond the ramp the full correction applies: {}", max_dz(6));

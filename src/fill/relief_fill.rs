@@ -8,7 +8,7 @@ use std::time::Instant;
 use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
-use super::heights::{copy_source_heights, match_relief_heights};
+use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
@@ -220,13 +220,21 @@ pub fn relief_fill(
     // exemplars' (heights.rs); both centred and ramped in over one window.
     if params.copy_heights || params.height_match {
         let t = begin(Stage::Heights)?;
-        let ramp_rings = params.signature.size - 1;
+        let frame = HeightFrame {
+            s: &s,
+            o: &dom.positions,
+            normals: &normals,
+            topo: &dom.topology,
+            n_region: nr,
+            hole_loop: &dom.hole_loop,
+            ramp_rings: params.signature.size - 1,
+        };
         if params.copy_heights {
-            copy_source_heights(&mut x, &s, &dom.positions, &normals, &dom.topology, nr, &dom.hole_loop, &synth.sources, ramp_rings);
+            copy_source_heights(&frame, &mut x, &synth.sources);
         }
         if params.height_match {
             let exemplar: Vec<bool> = state.iter().map(|&st| st == ReliefState::Known).collect();
-            match_relief_heights(&mut x, &s, &dom.positions, &normals, &dom.topology, nr, &dom.hole_loop, &exemplar, ramp_rings);
+            match_relief_heights(&frame, &mut x, &exemplar);
         }
         times.push(StageTime { stage: Stage::Heights.name(), seconds: t.elapsed().as_secs_f64() });
     }
