@@ -182,7 +182,8 @@ pub enum LoopRelief {
     /// other). Default: it keeps the scans' shape.
     #[default]
     Neighbours,
-    /// Synthesized like a hole vertex, first. On 35 patterned holes it raises the mean pattern
+    /// Synthesized like a hole vertex, first. On 35 patterned holes (window 11, height
+    /// matching, no copied heights) it raises the mean pattern
     /// ratio from 0.799 to 0.817 and lowers the mean drift_ratio from 0.303 to 0.262, but on
     /// 15 scan holes the mean drift_rms rises from 0.460 to 0.476 (smooth fills 0.491) and 4
     /// holes instead of 2 lie above smooth + 0.1; README, Decisions.
@@ -220,16 +221,17 @@ pub struct FillParams {
     pub output: Output,
     /// Give each hole vertex the height above S of the exemplar vertex it was synthesized from,
     /// after the reconstruction (relief mode; centred and ramped in, [`super::heights`]).
-    /// Default on: with `height_match`, on 35 patterned holes the mean pattern ratio rises
+    /// Default on: with `height_match` (window 11), on 35 patterned holes the mean pattern ratio rises
     /// from 0.799 to 0.822 and detail_ratio_hp from 0.841 to 0.890 (holes below 0.85 / 0.8:
     /// 18 / 10 → 15 / 4); on 15 scan holes the mean drift_rms goes from 0.460 to 0.464
     /// (smooth fills 0.491), above smooth + 0.1: 2 → 3. README, Decisions.
     pub copy_heights: bool,
     /// Quantile-match the fill's relief heights above S to the surroundings' after the
     /// reconstruction (relief mode; [`super::heights`]). Default on: on 35 patterned
-    /// holes it raises the mean detail_ratio_hp from 0.806 to 0.841 (holes below 0.8: 19 →
+    /// holes (window 11, no copied heights) it raises the mean detail_ratio_hp from 0.806 to 0.841 (holes below 0.8: 19 →
     /// 10) and the mean pattern ratio from 0.786 to 0.799; README, Decisions.
     pub height_match: bool,
+    /// Where the seam rows' loop relief comes from (relief mode; [`LoopRelief`]).
     pub loop_relief: LoopRelief,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,
