@@ -19,7 +19,7 @@ if [ ! -x "$VENV/bin/schemathesis" ]; then
 fi
 
 cargo build --quiet --bin meshmend
-BIN=target/debug/meshmend
+BIN="${CARGO_TARGET_DIR:-target}/debug/meshmend"
 
 DATA="$(mktemp -d)"
 LOG="$DATA/server.log"
