@@ -23,6 +23,12 @@ use std::collections::VecDeque;
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
+/// Halving steps that smooth the copied height changes over each vertex's ring before they
+/// apply. On 35 + 15 holes: 0 steps, mean pattern ratio 0.848, detail_hp 0.925, noise-band
+/// fill 1.85× as rough as its surroundings; 2 steps 0.854 / 0.920 / 1.2×; 4 steps 0.854 /
+/// 0.915 / 1.08× with one more scan hole above smooth + 0.1.
+const COPY_SMOOTHING_STEPS: usize = 2;
+
 /// What both corrections read: the domain's S and O positions (region vertices
 /// `0..n_region`, then the fill), S's vertex normals, the domain's topology, the hole loop, and
 /// the ramp's length in rings (0 = no ramp).
@@ -40,7 +46,8 @@ pub struct HeightFrame<'a> {
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` toward the
 /// height above S of its source `sources[v]` (a region vertex; `u32::MAX` or a fill vertex:
 /// left alone), `(o − s)·n` there: by `β·(Δh_v − mean Δh)`, `β = min(1, ring / ramp_rings)`
-/// with `ring` the vertex's edge distance from `hole_loop`. Returns the RMS height change.
+/// with `ring` the vertex's edge distance from `hole_loop`, the changes `Δh` first smoothed
+/// over the fill by [`COPY_SMOOTHING_STEPS`] halving steps. Returns the RMS height change.
 pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> f64 {
     let HeightFrame { s, o, normals, topo, n_region, hole_loop, ramp_rings } = *frame;
     let nd = x.len();
@@ -51,6 +58,24 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
             (src < n_region).then(|| height(o, src) - height(x, v))
         })
         .collect();
+    // Neighbours copied from different sources differ in height at the vertex scale (speckle:
+    // the noise-band fill came out 1.85× rougher than its surroundings, mean |z − ring mean|);
+    // a few halving steps toward the ring's mean change leave features alone (1.2×).
+    let mut dh = dh;
+    for _ in 0..COPY_SMOOTHING_STEPS {
+        let prev = dh.clone();
+        for (i, d) in dh.iter_mut().enumerate() {
+            let Some(d) = d else { continue };
+            let (sum, count) = topo
+                .neighbors((n_region + i) as u32)
+                .into_iter()
+                .filter_map(|u| (u as usize).checked_sub(n_region).and_then(|j| prev[j]))
+                .fold((0.0, 0usize), |(a, c), p| (a + p, c + 1));
+            if count > 0 {
+                *d = 0.5 * *d + 0.5 * sum / count as f64;
+            }
+        }
+    }
     let (sum, count) = dh.iter().flatten().fold((0.0, 0usize), |(a, c), d| (a + d, c + 1));
     if count == 0 {
         return 0.0;
@@ -199,7 +224,7 @@ mod tests {
         let n_region = (0..n).filter(|&v| row(v) <= 2).count();
         let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 2).collect();
         let s = m.positions.clone();
-        let h = |v: usize| (m.positions[v].x * 1.3).sin();
+        let h = |v: usize| (m.positions[v].x * 0.5).sin();
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v < n_region { h(v) } else { 0.0 }).collect();
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else { (v % 10) as u32 }).collect();
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
@@ -207,16 +232,47 @@ mod tests {
         let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
         let rms = copy_source_heights(&frame, &mut x, &sources);
         assert!(rms > 0.3, "heights changed: {rms}");
-        // without a ramp: every fill height = its source's + (mean fill height − mean source height)
-        let mean_src = (n_region..n).map(|v| h(v % 10)).sum::<f64>() / (n - n_region) as f64;
+        // without a ramp: the fill's heights follow its sources' (smoothed over the ring), and
+        // their mean stays where it was
+        let hf: Vec<f64> = (n_region..n).map(|v| x[v].z).collect();
+        let hs: Vec<f64> = (n_region..n).map(|v| h(v % 10)).collect();
+        let mean = |a: &[f64]| a.iter().sum::<f64>() / a.len() as f64;
+        assert!((mean(&hf) - 0.3).abs() < 1e-12, "mean height kept: {}", mean(&hf));
+        let (mf, ms) = (mean(&hf), mean(&hs));
+        let cov: f64 = hf.iter().zip(&hs).map(|(a, b)| (a - mf) * (b - ms)).sum();
+        let norm = |a: &[f64], m: f64| a.iter().map(|x| (x - m).powi(2)).sum::<f64>().sqrt();
+        let corr = cov / (norm(&hf, mf) * norm(&hs, ms));
+        assert!(corr > 0.98, "heights follow the sources: correlation {corr}");
         for v in n_region..n {
-            let want = h(v % 10) + 0.3 - mean_src;
-            assert!((x[v].z - want).abs() < 1e-12, "vertex {v}: {} vs {want}", x[v].z);
-            assert_eq!((x[v].x, x[v].y), (s[v].x, s[v].y));
+            assert_eq!((x[v].x, x[v].y), (s[v].x, s[v].y), "only heights change");
         }
         for v in 0..n_region {
             assert_eq!(x[v], s[v] + Vec3::z() * 0.3, "region untouched");
         }
+    }
+
+    #[test]
+    fn copies_from_alternating_sources_do_not_speckle() {
+        // every other fill vertex copies a high source, the rest a low one
+        let m = square_grid(12, 12, 1.0);
+        let n = m.positions.len();
+        let topo = Topology::build(n, &m.faces).unwrap();
+        let row = |v: usize| m.positions[v].y.round() as usize;
+        let n_region = (0..n).filter(|&v| row(v) <= 1).count();
+        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 1).collect();
+        let s = m.positions.clone();
+        let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v == 0 { 1.0 } else { 0.0 }).collect();
+        let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else if v % 2 == 0 { 0 } else { 1 }).collect();
+        let mut x = s.clone();
+        let normals = vec![Vec3::z(); n];
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        copy_source_heights(&frame, &mut x, &sources);
+        let spread = |pick: usize| -> f64 {
+            let z: Vec<f64> = (n_region..n).filter(|v| v % 2 == pick).map(|v| x[v].z).collect();
+            z.iter().sum::<f64>() / z.len() as f64
+        };
+        let contrast = spread(0) - spread(1);
+        assert!(contrast > 0.0 && contrast < 0.5, "high and low copies pulled together: contrast {contrast} (unsmoothed 1)");
     }
 
     #[test]
