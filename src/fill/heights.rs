@@ -213,16 +213,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn copied_heights_follow_the_sources_up_to_the_mean() {
-        // a strip: region rows 0..=2, fill rows 3..=9; every fill vertex copies the region
-        // vertex two rows below the loop's row in its column
-        let m = square_grid(9, 9, 1.0);
+    /// A flat `cells × cells` grid split into a strip: the region is rows `0..=last_region_row`
+    /// (grid vertices are numbered row by row, so they come first), the fill the rows above,
+    /// the loop the region's last row. Returns (mesh, topology, n_region, loop).
+    fn strip(cells: usize, last_region_row: usize) -> (crate::mesh::Mesh, Topology, usize, Vec<u32>) {
+        let m = square_grid(cells, cells, 1.0);
         let n = m.positions.len();
         let topo = Topology::build(n, &m.faces).unwrap();
         let row = |v: usize| m.positions[v].y.round() as usize;
-        let n_region = (0..n).filter(|&v| row(v) <= 2).count();
-        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 2).collect();
+        let n_region = (0..n).filter(|&v| row(v) <= last_region_row).count();
+        assert!((0..n_region).all(|v| row(v) <= last_region_row), "grid numbers rows first");
+        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == last_region_row).collect();
+        (m, topo, n_region, hole_loop)
+    }
+
+    #[test]
+    fn copied_heights_follow_the_sources_up_to_the_mean() {
+        // region rows 0..=2, fill rows 3..=9; every fill vertex copies the region vertex two
+        // rows below the loop's row in its column
+        let (m, topo, n_region, hole_loop) = strip(9, 2);
+        let n = m.positions.len();
         let s = m.positions.clone();
         let h = |v: usize| (m.positions[v].x * 0.5).sin();
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v < n_region { h(v) } else { 0.0 }).collect();
@@ -254,12 +264,8 @@ mod tests {
     #[test]
     fn copies_from_alternating_sources_do_not_speckle() {
         // every other fill vertex copies a high source, the rest a low one
-        let m = square_grid(12, 12, 1.0);
+        let (m, topo, n_region, hole_loop) = strip(12, 1);
         let n = m.positions.len();
-        let topo = Topology::build(n, &m.faces).unwrap();
-        let row = |v: usize| m.positions[v].y.round() as usize;
-        let n_region = (0..n).filter(|&v| row(v) <= 1).count();
-        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 1).collect();
         let s = m.positions.clone();
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v == 0 { 1.0 } else { 0.0 }).collect();
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else if v % 2 == 0 { 0 } else { 1 }).collect();
@@ -277,15 +283,10 @@ mod tests {
 
     #[test]
     fn the_ramp_leaves_the_first_ring_nearly_in_place() {
-        // a strip: region row 0..2, fill rows beyond; ramp of 4 rings
-        let m = square_grid(10, 10, 1.0);
+        // region rows 0..=1, fill rows beyond; ramp of 4 rings
+        let (m, topo, n_region, hole_loop) = strip(10, 1);
         let n = m.positions.len();
-        let topo = Topology::build(n, &m.faces).unwrap();
-        let row = |v: usize| (m.positions[v].y).round() as usize;
-        // region = rows 0..=1 (indices come first in grid order), fill = the rest
-        let n_region = (0..n).filter(|&v| row(v) <= 1).count();
-        assert!((0..n_region).all(|v| row(v) <= 1), "grid numbers rows first");
-        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == 1).collect();
+        let row = |v: usize| m.positions[v].y.round() as usize;
         let s = m.positions.clone();
         let o: Vec<Vec3> = s.iter().enumerate().map(|(v, p)| p + Vec3::z() * if v % 2 == 0 { 1.0 } else { -1.0 }).collect();
         let mut x = s.clone();
