@@ -18,8 +18,6 @@
 //!   so the rows of the fill next to the original surface do not step (without the ramp the
 //!   cylinder's seam angle rose by 10°).
 
-use std::collections::VecDeque;
-
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
@@ -30,8 +28,9 @@ use crate::mesh::topology::Topology;
 const COPY_SMOOTHING_STEPS: usize = 2;
 
 /// What both corrections read: the domain's S and O positions (region vertices
-/// `0..n_region`, then the fill), S's vertex normals, the domain's topology, the hole loop, and
-/// the ramp's length in rings (0 = no ramp).
+/// `0..n_region`, then the fill), S's vertex normals, the domain's topology, each vertex's
+/// ring (edge distance from the hole loop through the fill; `usize::MAX` counts as beyond the
+/// ramp), and the ramp's length in rings (0 = no ramp).
 #[derive(Clone, Copy)]
 pub struct HeightFrame<'a> {
     pub s: &'a [Vec3],
@@ -39,17 +38,17 @@ pub struct HeightFrame<'a> {
     pub normals: &'a [Vec3],
     pub topo: &'a Topology,
     pub n_region: usize,
-    pub hole_loop: &'a [u32],
+    pub ring: &'a [usize],
     pub ramp_rings: usize,
 }
 
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` toward the
 /// height above S of its source `sources[v]` (a region vertex; `u32::MAX` or a fill vertex:
 /// left alone), `(o − s)·n` there: by `β·(Δh_v − mean Δh)`, `β = min(1, ring / ramp_rings)`
-/// with `ring` the vertex's edge distance from `hole_loop`, the changes `Δh` first smoothed
+/// with `ring` the vertex's ring, the changes `Δh` first smoothed
 /// over the fill by [`COPY_SMOOTHING_STEPS`] halving steps. Returns the RMS height change.
 pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> f64 {
-    let HeightFrame { s, o, normals, topo, n_region, hole_loop, ramp_rings } = *frame;
+    let HeightFrame { s, o, normals, topo, n_region, ring, ramp_rings } = *frame;
     let nd = x.len();
     let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
     let dh: Vec<Option<f64>> = (n_region..nd)
@@ -81,7 +80,6 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
         return 0.0;
     }
     let mean = sum / count as f64;
-    let ring = rings_from_loop(topo, n_region, hole_loop);
     let mut change2 = 0.0;
     for (i, d) in dh.iter().enumerate() {
         let Some(d) = d else { continue };
@@ -101,10 +99,10 @@ fn ramp(ring: usize, ramp_rings: usize) -> f64 {
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` so that the
 /// fill's heights `(x − s)·n` follow the distribution of the exemplar heights `(o − s)·n` over
 /// the region vertices with `exemplar[v]`, centred on the fill's mean; the change is scaled by
-/// `min(1, ring / ramp_rings)`, `ring` being the vertex's edge distance from `hole_loop`.
+/// `min(1, ring / ramp_rings)`.
 /// Deterministic: ties are broken by vertex index. Returns the RMS height change.
 pub fn match_relief_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], exemplar: &[bool]) -> f64 {
-    let HeightFrame { s, o, normals, topo, n_region, hole_loop, ramp_rings } = *frame;
+    let HeightFrame { s, o, normals, n_region, ring, ramp_rings, .. } = *frame;
     let nd = x.len();
     let mut ex: Vec<f64> = (0..n_region).filter(|&v| exemplar[v]).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
     if ex.is_empty() || nd == n_region {
@@ -115,7 +113,6 @@ pub fn match_relief_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], exemplar: &
     fill.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let (ne, m) = (ex.len(), fill.len());
     let shift = fill.iter().map(|f| f.0).sum::<f64>() / m as f64 - ex.iter().sum::<f64>() / ne as f64;
-    let ring = rings_from_loop(topo, n_region, hole_loop);
     let mut change2 = 0.0;
     for (rank, &(h, v)) in fill.iter().enumerate() {
         // the exemplars' height at this rank's quantile, linearly interpolated
@@ -129,26 +126,6 @@ pub fn match_relief_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], exemplar: &
         change2 += dh * dh;
     }
     (change2 / m as f64).sqrt()
-}
-
-/// Edge distance of every fill vertex (`≥ n_region`) from the loop (0 on the loop;
-/// `usize::MAX` for vertices the walk does not reach).
-fn rings_from_loop(topo: &Topology, n_region: usize, hole_loop: &[u32]) -> Vec<usize> {
-    let mut ring = vec![usize::MAX; topo.vertex_count()];
-    let mut queue = VecDeque::new();
-    for &l in hole_loop {
-        ring[l as usize] = 0;
-        queue.push_back(l);
-    }
-    while let Some(v) = queue.pop_front() {
-        for u in topo.neighbors(v) {
-            if u as usize >= n_region && ring[u as usize] == usize::MAX {
-                ring[u as usize] = ring[v as usize] + 1;
-                queue.push_back(u);
-            }
-        }
-    }
-    ring
 }
 
 #[cfg(test)]
@@ -179,11 +156,10 @@ mod tests {
         let o: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * height(p)).collect();
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * (0.5 * height(p) + 0.2)).collect();
         let normals = vec![Vec3::z(); n];
-        let hole_loop: Vec<u32> =
-            (0..n_region as u32).filter(|&v| topo.neighbors(v).iter().any(|&u| u as usize >= n_region)).collect();
+        let ring = vec![0; n]; // no ramp
         let exemplar: Vec<bool> = (0..n).map(|v| v < n_region).collect();
         let before: Vec<Vec3> = x.clone();
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
         let rms = match_relief_heights(&frame, &mut x, &exemplar);
         assert!(rms > 0.1, "the half-amplitude fill must change, rms {rms}");
         let h: Vec<f64> = (n_region..n).map(|v| x[v].z - s[v].z).collect();
@@ -215,23 +191,24 @@ mod tests {
 
     /// A flat `cells × cells` grid split into a strip: the region is rows `0..=last_region_row`
     /// (grid vertices are numbered row by row, so they come first), the fill the rows above,
-    /// the loop the region's last row. Returns (mesh, topology, n_region, loop).
-    fn strip(cells: usize, last_region_row: usize) -> (crate::mesh::Mesh, Topology, usize, Vec<u32>) {
+    /// the loop the region's last row, so a fill vertex's ring is its row minus that row.
+    /// Returns (mesh, topology, n_region, ring).
+    fn strip(cells: usize, last_region_row: usize) -> (crate::mesh::Mesh, Topology, usize, Vec<usize>) {
         let m = square_grid(cells, cells, 1.0);
         let n = m.positions.len();
         let topo = Topology::build(n, &m.faces).unwrap();
         let row = |v: usize| m.positions[v].y.round() as usize;
         let n_region = (0..n).filter(|&v| row(v) <= last_region_row).count();
         assert!((0..n_region).all(|v| row(v) <= last_region_row), "grid numbers rows first");
-        let hole_loop: Vec<u32> = (0..n_region as u32).filter(|&v| row(v as usize) == last_region_row).collect();
-        (m, topo, n_region, hole_loop)
+        let ring = (0..n).map(|v| if v < n_region { usize::MAX } else { row(v) - last_region_row }).collect();
+        (m, topo, n_region, ring)
     }
 
     #[test]
     fn copied_heights_follow_the_sources_up_to_the_mean() {
         // region rows 0..=2, fill rows 3..=9; every fill vertex copies the region vertex two
         // rows below the loop's row in its column
-        let (m, topo, n_region, hole_loop) = strip(9, 2);
+        let (m, topo, n_region, ring) = strip(9, 2);
         let n = m.positions.len();
         let s = m.positions.clone();
         let h = |v: usize| (m.positions[v].x * 0.5).sin();
@@ -239,7 +216,7 @@ mod tests {
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else { (v % 10) as u32 }).collect();
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
         let rms = copy_source_heights(&frame, &mut x, &sources);
         assert!(rms > 0.3, "heights changed: {rms}");
         // without a ramp: the fill's heights follow its sources' (smoothed over the ring), and
@@ -264,14 +241,14 @@ mod tests {
     #[test]
     fn copies_from_alternating_sources_do_not_speckle() {
         // every other fill vertex copies a high source, the rest a low one
-        let (m, topo, n_region, hole_loop) = strip(12, 1);
+        let (m, topo, n_region, ring) = strip(12, 1);
         let n = m.positions.len();
         let s = m.positions.clone();
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v == 0 { 1.0 } else { 0.0 }).collect();
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else if v % 2 == 0 { 0 } else { 1 }).collect();
         let mut x = s.clone();
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 0 };
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
         copy_source_heights(&frame, &mut x, &sources);
         let spread = |pick: usize| -> f64 {
             let z: Vec<f64> = (n_region..n).filter(|v| v % 2 == pick).map(|v| x[v].z).collect();
@@ -284,7 +261,7 @@ mod tests {
     #[test]
     fn the_ramp_leaves_the_first_ring_nearly_in_place() {
         // region rows 0..=1, fill rows beyond; ramp of 4 rings
-        let (m, topo, n_region, hole_loop) = strip(10, 1);
+        let (m, topo, n_region, ring) = strip(10, 1);
         let n = m.positions.len();
         let row = |v: usize| m.positions[v].y.round() as usize;
         let s = m.positions.clone();
@@ -292,7 +269,7 @@ mod tests {
         let mut x = s.clone();
         let exemplar = vec![true; n];
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, hole_loop: &hole_loop, ramp_rings: 4 };
+        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 4 };
         match_relief_heights(&frame, &mut x, &exemplar);
         let max_dz = |r: usize| (0..n).filter(|&v| row(v) == r).map(|v| (x[v].z - s[v].z).abs()).fold(0.0, f64::max);
         assert!(max_dz(2) <= 0.25 + 1e-12, "first fill ring moves at most a quarter: {}", max_dz(2));

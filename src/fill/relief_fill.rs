@@ -129,7 +129,8 @@ pub fn relief_fill(
     let relief: Vec<Vec3> = (0..nd)
         .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
         .collect();
-    let order = if loop_syn { dom.hole_loop.iter().copied().chain(hole_order(&dom)).collect() } else { hole_order(&dom) };
+    let (spiral, ring) = hole_rings(&dom);
+    let order = if loop_syn { dom.hole_loop.iter().copied().chain(spiral).collect() } else { spiral };
     // A narrow region (a small hole, a surface that runs out) may hold no complete window of
     // the requested size: shrink the window, and say so.
     let mut signature = params.signature.clone();
@@ -167,13 +168,14 @@ pub fn relief_fill(
             for &l in &dom.hole_loop {
                 synth_relief[l as usize] -= low[l as usize];
             }
-        }
-        // The loop's relief (the target of the seam rows): the mean of its neighbours', the
-        // surface's on one side and the synthesized on the other.
-        for &l in dom.hole_loop.iter().filter(|_| !loop_syn) {
-            let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
-            if !nb.is_empty() {
-                synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
+        } else {
+            // The loop's relief (the target of the seam rows): the mean of its neighbours',
+            // the surface's on one side and the synthesized on the other.
+            for &l in &dom.hole_loop {
+                let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
+                if !nb.is_empty() {
+                    synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
+                }
             }
         }
     }
@@ -226,7 +228,7 @@ pub fn relief_fill(
             normals: &normals,
             topo: &dom.topology,
             n_region: nr,
-            hole_loop: &dom.hole_loop,
+            ring: &ring,
             ramp_rings: params.signature.size - 1,
         };
         if params.copy_heights {
@@ -255,20 +257,22 @@ pub fn relief_fill(
     ))
 }
 
-/// Hole vertices breadth-first from the loop inward (the thesis' spiral).
-fn hole_order(dom: &Domain) -> Vec<u32> {
+/// Hole vertices breadth-first from the loop inward (the thesis' spiral), and each domain
+/// vertex's ring: its edge distance from the loop through the hole (0 on the loop,
+/// `usize::MAX` in the region and for hole vertices the walk does not reach).
+fn hole_rings(dom: &Domain) -> (Vec<u32>, Vec<usize>) {
     let nr = dom.n_region as u32;
-    let mut seen = vec![false; dom.positions.len()];
+    let mut ring = vec![usize::MAX; dom.positions.len()];
     let mut queue: VecDeque<u32> = VecDeque::new();
     for &v in &dom.hole_loop {
-        seen[v as usize] = true;
+        ring[v as usize] = 0;
         queue.push_back(v);
     }
     let mut order = Vec::new();
     while let Some(v) = queue.pop_front() {
         for u in dom.topology.neighbors(v) {
-            if u >= nr && !seen[u as usize] {
-                seen[u as usize] = true;
+            if u >= nr && ring[u as usize] == usize::MAX {
+                ring[u as usize] = ring[v as usize] + 1;
                 order.push(u);
                 queue.push_back(u);
             }
@@ -276,11 +280,11 @@ fn hole_order(dom: &Domain) -> Vec<u32> {
     }
     // vertices not reached through the loop (should not happen in a disk) go last
     for v in nr..dom.positions.len() as u32 {
-        if !seen[v as usize] {
+        if ring[v as usize] == usize::MAX {
             order.push(v);
         }
     }
-    order
+    (order, ring)
 }
 
 /// Tangential relaxation of vertices `first..`: each moves half-way toward its neighbours'
