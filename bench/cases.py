@@ -2,7 +2,7 @@
 """Fill every public case with the release CLI and score it with ../shared/eval/score.py.
 
 usage: bench/cases.py [--mode relief|smooth] [--search fast|exact] [--cases a,b] [--selfint] [--extra JSON]
-                     [--set CASES_DIR] [--out DIR]
+                     [--set CASES_DIR] [--out DIR] [--exe BINARY]
 
 Each case's holes are selected with {"near": [centres from meta.json]} (what a portal user
 clicks): the scans keep loops of their own that are not holes to fill. Prints one row per case.
@@ -18,11 +18,12 @@ ap.add_argument("--extra", default="{}", help="extra params JSON merged in")
 ap.add_argument("--out", default="bench-out/cases")
 ap.add_argument("--python", default=sys.executable)
 ap.add_argument("--set", default="", help="folder of cases (default ../shared/data/cases)")
+ap.add_argument("--exe", default="", help="meshmend binary (default target/release/meshmend)")
 a = ap.parse_args()
 
 root = os.path.join(os.path.dirname(__file__), "..")
 cases_dir = a.set or os.path.join(root, "..", "shared", "data", "cases")
-exe = os.path.join(root, "target", "release", "meshmend")
+exe = a.exe or os.path.join(root, "target", "release", "meshmend")
 names = sorted(d for d in os.listdir(cases_dir) if os.path.isdir(os.path.join(cases_dir, d)))
 if a.cases:
     names = [n for n in names if n in a.cases.split(",")]

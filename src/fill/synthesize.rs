@@ -86,10 +86,84 @@ impl Window {
     }
 }
 
-/// A hole vertex's known samples: their positions in the window and their values.
+/// Lanes of the distance kernel. Sums run in this many independent accumulators, added in a
+/// fixed order at the end, so that the compiler can vectorize the loop while the result stays
+/// the same on every instruction set (no reassociation is left to the hardware).
+const LANES: usize = 8;
+
+/// Signatures laid out for the distance kernel: per signature `stride` slots (the window's
+/// samples, padded to a multiple of [`LANES`]) of H, then of the direction's x, y and z.
+struct SignatureTable {
+    stride: usize,
+    data: Vec<f32>,
+}
+
+impl SignatureTable {
+    fn new(ns: usize) -> Self {
+        SignatureTable { stride: ns.div_ceil(LANES) * LANES, data: Vec::new() }
+    }
+
+    /// Appends one signature (`None`: an unknown sample, stored as zeros).
+    fn push(&mut self, samples: &[Option<Sample>]) {
+        let (st, at) = (self.stride, self.data.len());
+        self.data.resize(at + 4 * st, 0.0);
+        for (i, smp) in samples.iter().enumerate() {
+            if let Some(smp) = smp {
+                self.data[at + i] = smp.h;
+                for c in 0..3 {
+                    self.data[at + (c + 1) * st + i] = smp.d[c];
+                }
+            }
+        }
+    }
+
+    fn get(&self, e: usize) -> &[f32] {
+        &self.data[e * 4 * self.stride..(e + 1) * 4 * self.stride]
+    }
+}
+
+/// A hole vertex's window as a query: its samples in the table layout, a 0/1 mask of the known
+/// ones, and their count.
 struct Query {
-    index: Vec<u32>,
-    value: Vec<Sample>,
+    table: SignatureTable,
+    mask: Vec<f32>,
+    known: usize,
+}
+
+impl Query {
+    fn set(&mut self, samples: &[Option<Sample>]) {
+        self.table.data.clear();
+        self.table.push(samples);
+        self.mask.clear();
+        self.mask.extend(samples.iter().map(|s| if s.is_some() { 1.0 } else { 0.0 }));
+        self.mask.resize(self.table.stride, 0.0);
+        self.known = samples.iter().filter(|s| s.is_some()).count();
+    }
+}
+
+/// `Σ mask_i · (wn·|d_i − d'_i|² + wh·|h_i − h'_i|)` between a query and one table signature,
+/// or `None` as soon as the partial sum exceeds `limit` (every term is ≥ 0 and rounding is
+/// monotone, so the full sum would exceed it too).
+fn masked_distance(q: &Query, ex: &[f32], wn: f32, wh: f32, limit: f32) -> Option<f32> {
+    let st = q.table.stride;
+    let qd = q.table.get(0);
+    let (qh, qx, qy, qz) = (&qd[..st], &qd[st..2 * st], &qd[2 * st..3 * st], &qd[3 * st..4 * st]);
+    let (eh, ex_, ey, ez) = (&ex[..st], &ex[st..2 * st], &ex[2 * st..3 * st], &ex[3 * st..4 * st]);
+    let mut acc = [0.0f32; LANES];
+    let lanes_sum = |acc: &[f32; LANES]| acc.iter().fold(0.0f32, |s, &x| s + x);
+    for (chunk, start) in (0..st).step_by(LANES).enumerate() {
+        let r = start..start + LANES;
+        let (m, a, b, c, d) = (&q.mask[r.clone()], &qh[r.clone()], &qx[r.clone()], &qy[r.clone()], &qz[r.clone()]);
+        let (a2, b2, c2, d2) = (&eh[r.clone()], &ex_[r.clone()], &ey[r.clone()], &ez[r]);
+        for l in 0..LANES {
+            let (dx, dy, dz) = (b[l] - b2[l], c[l] - c2[l], d[l] - d2[l]);
+            acc[l] += m[l] * (wn * (dx * dx + dy * dy + dz * dz) + wh * (a[l] - a2[l]).abs());
+        }
+        if chunk % 4 == 3 && lanes_sum(&acc) > limit {
+            return None;
+        }
+    }
+    Some(lanes_sum(&acc))
 }
 
 /// Sample value: signed magnitude and unit direction (normal side).
@@ -235,16 +309,21 @@ pub fn synthesize(
         return Err(SynthesisError::NoExemplar(n));
     }
     let ex_vertex: Vec<u32> = known_windows.iter().map(|x| x.0).collect();
-    let ex_sig: Vec<Sample> = known_windows.into_iter().flat_map(|x| x.1).collect();
+    // scale for the curvature term: RMS of exemplar H
+    let h_scale = {
+        let s: f64 = known_windows.iter().flat_map(|x| &x.1).map(|x| (x.h as f64).powi(2)).sum::<f64>() / (known_windows.len() * ns) as f64;
+        (s.sqrt().max(1e-30)) as f32
+    };
+    let mut ex_sig = SignatureTable::new(ns);
+    for (_, w) in &known_windows {
+        let samples: Vec<Option<Sample>> = w.iter().copied().map(Some).collect();
+        ex_sig.push(&samples);
+    }
+    drop(known_windows);
     let ne = ex_vertex.len();
     let ex_uv: Vec<[f64; 2]> = ex_vertex.iter().map(|&v| input.uv[v as usize]).collect();
     let ex_tree: ImmutableKdTree<f64, 2> =
         ImmutableKdTree::new_from_slice(&ex_uv).map_err(|e| SynthesisError::Tree(format!("{e:?}")))?;
-    // scale for the curvature term: RMS of exemplar H
-    let h_scale = {
-        let s: f64 = ex_sig.iter().map(|x| (x.h as f64).powi(2)).sum::<f64>() / ex_sig.len() as f64;
-        (s.sqrt().max(1e-30)) as f32
-    };
     let (wn, wh) = match params.metric {
         Metric::Normal => (1.0f32, 0.0f32),
         Metric::Curvature => (0.0, 1.0),
@@ -253,31 +332,21 @@ pub fn synthesize(
     // The distance of exemplar `e` to the query, times `factor`; or ∞ as soon as the partial
     // sum proves it above `bound` (every term is ≥ 0, and rounding is monotone, so a skipped
     // candidate could not have won: the search's result is that of the full comparison).
+    let wh_scaled = wh / h_scale;
     let distance_within = |e: usize, q: &Query, factor: f32, bound: f32| -> f32 {
-        let base = e * ns;
-        let cnt = q.index.len();
-        if cnt == 0 {
+        if q.known == 0 {
             return f32::INFINITY;
         }
-        let mut sum = 0.0f32;
-        for (c, (&i, s)) in q.index.iter().zip(&q.value).enumerate() {
-            let x = &ex_sig[base + i as usize];
-            let mut t = 0.0;
-            if wn > 0.0 {
-                let dd = [s.d[0] - x.d[0], s.d[1] - x.d[1], s.d[2] - x.d[2]];
-                t += wn * (dd[0] * dd[0] + dd[1] * dd[1] + dd[2] * dd[2]);
-            }
-            if wh > 0.0 {
-                t += wh * (s.h - x.h).abs() / h_scale;
-            }
-            sum += t;
-            if c % 8 == 7 && (sum / cnt as f32) * factor > bound {
-                return f32::INFINITY;
-            }
-        }
+        let cnt = q.known as f32;
+        // (sum / cnt)·factor > bound ⇔ sum > bound·cnt / factor, up to rounding: the limit is
+        // widened by a relative 1e-5 so that no candidate that could win is cut short.
+        let limit = if bound.is_finite() { bound / factor * cnt * (1.0 + 1e-5) } else { f32::INFINITY };
+        let Some(sum) = masked_distance(q, ex_sig.get(e), wn, wh_scaled, limit) else {
+            return f32::INFINITY;
+        };
         // A NaN (never expected from finite relief) compares false with everything and would
         // leave no best candidate: rank it last instead.
-        let d = sum / cnt as f32;
+        let d = sum / cnt;
         (if d.is_nan() { f32::INFINITY } else { d }) * factor
     };
     // Histogram term (`signature.histogram` = λ): the exemplars' H split into NB quantile bins
@@ -325,7 +394,7 @@ pub fn synthesize(
         .map(|&v| input.topo.neighbors(v).iter().any(|&u| state[u as usize] != ReliefState::Unknown))
         .collect();
     let mut sig = Vec::with_capacity(ns);
-    let mut query = Query { index: Vec::with_capacity(ns), value: Vec::with_capacity(ns) };
+    let mut query = Query { table: SignatureTable::new(ns), mask: Vec::new(), known: 0 };
     let mut cands: Vec<usize> = Vec::new();
     let stride = (ne / GLOBAL_CANDIDATES).max(1);
     // Coherence candidate for v from a neighbour w with source s: s shifted by (v − w).
@@ -350,14 +419,7 @@ pub fn synthesize(
                 return Err(SynthesisError::Canceled);
             }
             eval(&hole_windows[oi], &state, &hs, &ds, &mut sig);
-            query.index.clear();
-            query.value.clear();
-            for (i, smp) in sig.iter().enumerate() {
-                if let Some(smp) = smp {
-                    query.index.push(i as u32);
-                    query.value.push(*smp);
-                }
-            }
+            query.set(&sig);
             if hist_lambda > 0.0 {
                 let prev = sources[v as usize];
                 if prev != u32::MAX {
@@ -528,6 +590,10 @@ impl UvGrid {
             let (a, b) = (self.start[(i0 + n * j) as usize] as usize, self.start[(i1 + n * j) as usize + 1] as usize);
             for (&u, q) in self.items[a..b].iter().zip(&self.points[a..b]) {
                 let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                // most points are farther than the current k-th: one comparison rejects them
+                if d > best[k - 1].0 {
+                    continue;
+                }
                 if (d, u) < best[k - 1] {
                     let mut t = k - 1;
                     while t > 0 && (d, u) < best[t - 1] {
