@@ -24,115 +24,146 @@ pub fn drift_weight(cutoff_wavelength: f64) -> f64 {
 }
 
 /// An extra least-squares row `weight·|Σ_j c_j·x_j − target|²` over any vertices (free ones
-/// are unknowns, fixed ones read from `x`).
+/// are unknowns, fixed ones read from `x`); its target is given to [`Reconstruction::solve`].
 #[derive(Clone, Debug)]
 pub struct ExtraRow {
     pub entries: Vec<(u32, f64)>,
-    pub target: Vec3,
     pub weight: f64,
 }
 
-/// Solves for the free vertices of `sys` (whose weights and areas come from S) and writes them
-/// into `x` (whose fixed entries are the anchors). `delta` and `reference` are per vertex.
+/// The reconstruction's normal equations over the free vertices of a [`DirichletSystem`]
+/// (whose weights and areas come from S), factored once. The matrix depends only on S, `μ`
+/// and the extra rows' coefficients, so it can be factored before the relief is synthesized.
 /// `extra` rows join the energy: the hole loop's own Laplacian rows, whose fixed loop vertex
 /// and fixed outer ring meet the fill's first ring there — matching them to a full-ring
 /// target gives tangent continuity across the seam (DESIGN §2.8 pitfall).
-pub fn reconstruct(
-    sys: &DirichletSystem,
-    delta: &[Vec3],
-    reference: &[Vec3],
+pub struct Reconstruction {
+    sys: DirichletSystem,
+    /// Rows of `Lc` restricted to the free columns.
+    rows: Vec<Vec<(usize, f64)>>,
     mu: f64,
-    extra: &[ExtraRow],
-    x: &mut [Vec3],
-) -> Result<(), SolveError> {
-    let n = sys.dim();
-    // Rows of Lc restricted to free columns, and b_i = A_i δ_i − Lc[i,B]·x_B.
-    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-    for &(i, j, w) in &sys.lower {
-        rows[i].push((j, w));
-        if i != j {
-            rows[j].push((i, w));
+    extra: Vec<ExtraRow>,
+    solver: SpdSolver,
+}
+
+impl Reconstruction {
+    pub fn new(sys: DirichletSystem, mu: f64, extra: Vec<ExtraRow>) -> Result<Self, SolveError> {
+        let n = sys.dim();
+        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        for &(i, j, w) in &sys.lower {
+            rows[i].push((j, w));
+            if i != j {
+                rows[j].push((i, w));
+            }
         }
-    }
-    let b = sys.rhs(delta, x);
-    let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
-    let mut rhs = vec![Vec3::zeros(); n];
-    for i in 0..n {
-        let inv_a = 1.0 / sys.areas[i].max(f64::MIN_POSITIVE);
-        let row = &rows[i];
-        for &(j, lj) in row {
-            rhs[j] += b[i] * (lj * inv_a);
-            for &(k, lk) in row {
-                if k <= j {
-                    trip.push((j, k, lj * lk * inv_a));
+        let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+        for (i, row) in rows.iter().enumerate() {
+            let inv_a = 1.0 / sys.areas[i].max(f64::MIN_POSITIVE);
+            for &(j, lj) in row {
+                for &(k, lk) in row {
+                    if k <= j {
+                        trip.push((j, k, lj * lk * inv_a));
+                    }
+                }
+            }
+            trip.push((i, i, mu * sys.areas[i]));
+        }
+        for row in &extra {
+            let free_part: Vec<(usize, f64)> =
+                row.entries.iter().filter(|&&(v, _)| sys.row_of[v as usize] != u32::MAX).map(|&(v, c)| (sys.row_of[v as usize] as usize, c)).collect();
+            for &(j, cj) in &free_part {
+                for &(k, ck) in &free_part {
+                    if k <= j {
+                        trip.push((j, k, cj * ck * row.weight));
+                    }
                 }
             }
         }
-        let v = sys.free_vertices[i] as usize;
-        trip.push((i, i, mu * sys.areas[i]));
-        rhs[i] += reference[v] * (mu * sys.areas[i]);
+        let solver = SpdSolver::new(n, &trip)?;
+        Ok(Reconstruction { sys, rows, mu, extra, solver })
     }
-    for row in extra {
-        let mut b = row.target;
-        let mut free_part: Vec<(usize, f64)> = Vec::with_capacity(row.entries.len());
-        for &(v, c) in &row.entries {
-            match sys.row_of[v as usize] {
-                u32::MAX => b -= x[v as usize] * c,
-                r => free_part.push((r as usize, c)),
-            }
+
+    /// Solves for the free vertices and writes them into `x` (whose fixed entries are the
+    /// anchors). `delta` and `reference` are per vertex, `extra_targets` one per extra row.
+    pub fn solve(&self, delta: &[Vec3], reference: &[Vec3], extra_targets: &[Vec3], x: &mut [Vec3]) -> Result<(), SolveError> {
+        let sys = &self.sys;
+        let n = sys.dim();
+        if extra_targets.len() != self.extra.len() {
+            return Err(SolveError::RhsSize { expected: self.extra.len(), got: extra_targets.len() });
         }
-        for &(j, cj) in &free_part {
-            rhs[j] += b * (cj * row.weight);
-            for &(k, ck) in &free_part {
-                if k <= j {
-                    trip.push((j, k, cj * ck * row.weight));
+        // b_i = A_i δ_i − Lc[i,B]·x_B
+        let b = sys.rhs(delta, x);
+        let mut rhs = vec![Vec3::zeros(); n];
+        for (i, row) in self.rows.iter().enumerate() {
+            let inv_a = 1.0 / sys.areas[i].max(f64::MIN_POSITIVE);
+            for &(j, lj) in row {
+                rhs[j] += b[i] * (lj * inv_a);
+            }
+            let v = sys.free_vertices[i] as usize;
+            rhs[i] += reference[v] * (self.mu * sys.areas[i]);
+        }
+        for (row, &target) in self.extra.iter().zip(extra_targets) {
+            let mut b = target;
+            for &(v, c) in &row.entries {
+                if sys.row_of[v as usize] == u32::MAX {
+                    b -= x[v as usize] * c;
+                }
+            }
+            for &(v, c) in &row.entries {
+                let r = sys.row_of[v as usize];
+                if r != u32::MAX {
+                    rhs[r as usize] += b * (c * row.weight);
                 }
             }
         }
+        let sol = self.solver.solve(&rhs)?;
+        for (&v, p) in sys.free_vertices.iter().zip(sol) {
+            x[v as usize] = p;
+        }
+        Ok(())
     }
-    let solver = SpdSolver::new(n, &trip)?;
-    let sol = solver.solve(&rhs)?;
-    for (&v, p) in sys.free_vertices.iter().zip(sol) {
-        x[v as usize] = p;
-    }
-    Ok(())
 }
 
 /// Fourth-order low-pass of a per-vertex field over a whole mesh (free boundary):
-/// `(A + t·Lc·A⁻¹·Lc)·y = A·f`, gain `1/(1 + t·k⁴)`.
-pub fn bilaplacian_lowpass(
-    positions: &[Vec3],
-    topo: &crate::mesh::topology::Topology,
-    field: &[Vec3],
-    t: f64,
-) -> Result<Vec<Vec3>, SolveError> {
-    let n = positions.len();
-    let (lower, _) = crate::geometry::laplacian::cotan_matrix_lower(positions, topo);
-    let areas = crate::geometry::laplacian::vertex_areas(positions, topo);
-    let mean_area = areas.iter().sum::<f64>() / n.max(1) as f64;
-    let area = |i: usize| areas[i].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
-    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-    for &(i, j, w) in &lower {
-        rows[i].push((j, w));
-        if i != j {
-            rows[j].push((i, w));
+/// `(A + t·Lc·A⁻¹·Lc)·y = A·f`, gain `1/(1 + t·k⁴)`; factored once, applied to any field.
+pub struct BilaplacianLowpass {
+    areas: Vec<f64>,
+    solver: SpdSolver,
+}
+
+impl BilaplacianLowpass {
+    pub fn new(positions: &[Vec3], topo: &crate::mesh::topology::Topology, t: f64) -> Result<Self, SolveError> {
+        let n = positions.len();
+        let (lower, _) = crate::geometry::laplacian::cotan_matrix_lower(positions, topo);
+        let raw = crate::geometry::laplacian::vertex_areas(positions, topo);
+        let mean_area = raw.iter().sum::<f64>() / n.max(1) as f64;
+        let areas: Vec<f64> = raw.iter().map(|&a| a.max(1e-12 * mean_area).max(f64::MIN_POSITIVE)).collect();
+        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        for &(i, j, w) in &lower {
+            rows[i].push((j, w));
+            if i != j {
+                rows[j].push((i, w));
+            }
         }
-    }
-    let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
-    for (k, row) in rows.iter().enumerate() {
-        let s = t / area(k);
-        for &(j, lj) in row {
-            for &(i, li) in row {
-                if i <= j {
-                    trip.push((j, i, lj * li * s));
+        let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+        for (k, row) in rows.iter().enumerate() {
+            let s = t / areas[k];
+            for &(j, lj) in row {
+                for &(i, li) in row {
+                    if i <= j {
+                        trip.push((j, i, lj * li * s));
+                    }
                 }
             }
         }
+        for (i, &a) in areas.iter().enumerate() {
+            trip.push((i, i, a));
+        }
+        Ok(BilaplacianLowpass { solver: SpdSolver::new(n, &trip)?, areas })
     }
-    let mut rhs = Vec::with_capacity(n);
-    for i in 0..n {
-        trip.push((i, i, area(i)));
-        rhs.push(field[i] * area(i));
+
+    pub fn apply(&self, field: &[Vec3]) -> Result<Vec<Vec3>, SolveError> {
+        let rhs: Vec<Vec3> = field.iter().zip(&self.areas).map(|(f, &a)| f * a).collect();
+        self.solver.solve(&rhs)
     }
-    SpdSolver::new(n, &trip)?.solve(&rhs)
 }

@@ -9,7 +9,7 @@ use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
 use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
-use super::reconstruct::{ExtraRow, bilaplacian_lowpass, drift_weight, reconstruct};
+use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
 use super::smooth_fill::HolePatch;
@@ -102,97 +102,14 @@ pub fn relief_fill(
     }
     times.push(StageTime { stage: Stage::Laplacian.name(), seconds: t.elapsed().as_secs_f64() });
 
-    let t = begin(Stage::Parameterize)?;
-    let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
-    let normals = vertex_normals(&s, &dom.topology);
-    let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
-    let jac = jacobian_world_to_uv(&normals, &s, &dom.topology, &uv);
-    let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
-    times.push(StageTime { stage: Stage::Parameterize.name(), seconds: t.elapsed().as_secs_f64() });
-
-    let t = begin(Stage::Synthesize)?;
-    let mut state = vec![ReliefState::Known; nd];
-    for v in nr..nd {
-        state[v] = ReliefState::Unknown;
-    }
-    // One-sided Laplacians (the loop's, the rim's) are no data (DESIGN §2.5).
-    for &v in dom.hole_loop.iter().chain(&dom.rim) {
-        state[v as usize] = ReliefState::Invalid;
-    }
-    // Or, with `loop_relief: synthesized`, the loop's full-ring relief is synthesized first.
-    let loop_syn = params.loop_relief == LoopRelief::Synthesized;
-    if loop_syn {
-        for &v in &dom.hole_loop {
-            state[v as usize] = ReliefState::Unknown;
-        }
-    }
-    let relief: Vec<Vec3> = (0..nd)
-        .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
-        .collect();
-    let (spiral, ring) = hole_rings(&dom);
-    let order = if loop_syn { dom.hole_loop.iter().copied().chain(spiral).collect() } else { spiral };
-    // A narrow region (a small hole, a surface that runs out) may hold no complete window of
-    // the requested size: shrink the window, and say so.
-    let mut signature = params.signature.clone();
-    let synth = loop {
-        let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), unit };
-        match synthesize(input, &signature, params.search, params.order, &order, canceled) {
-            Err(SynthesisError::NoExemplar(n)) if n > 3 => {
-                signature.size = n - 2;
-                patch.warnings.push(format!(
-                    "no complete {n}×{n} signature window around the hole; using {0}×{0}",
-                    signature.size
-                ));
-            }
-            other => break other.map_err(|e| e.to_string())?,
-        }
-    };
-    times.push(StageTime { stage: Stage::Synthesize.name(), seconds: t.elapsed().as_secs_f64() });
-
-    // Net sources in the synthesized relief (half a dome copied next to the other half of
-    // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
-    // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
-    // ≈ 0 and passes untouched.
-    let t = begin(Stage::Highpass)?;
-    let mut synth_relief = synth.relief.clone();
-    {
-        let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
-        let mean = if count > 0 { sum / count as f64 } else { Vec3::zeros() };
-        let dev: Vec<Vec3> = (0..nd).map(|v| if state[v] == ReliefState::Invalid { Vec3::zeros() } else { synth_relief[v] - mean }).collect();
-        let kc = 2.0 * std::f64::consts::PI / (RELIEF_HIGHPASS_WINDOWS * window);
-        let low = bilaplacian_lowpass(&s, &dom.topology, &dev, 1.0 / kc.powi(4)).map_err(|e| format!("relief low-pass: {e}"))?;
-        for v in nr..nd {
-            synth_relief[v] -= low[v];
-        }
-        if loop_syn {
-            for &l in &dom.hole_loop {
-                synth_relief[l as usize] -= low[l as usize];
-            }
-        } else {
-            // The loop's relief (the target of the seam rows): the mean of its neighbours',
-            // the surface's on one side and the synthesized on the other.
-            for &l in &dom.hole_loop {
-                let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
-                if !nb.is_empty() {
-                    synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
-                }
-            }
-        }
-    }
-    times.push(StageTime { stage: Stage::Highpass.name(), seconds: t.elapsed().as_secs_f64() });
-    // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
-    let t = begin(Stage::Reconstruct)?;
+    // The high-pass and the reconstruction solve systems that depend on S alone: they are
+    // factored on a second thread while the parameterization and the synthesis run (their
+    // stages' times then show the solves only).
+    let kc = 2.0 * std::f64::consts::PI / (RELIEF_HIGHPASS_WINDOWS * window);
     let free: Vec<bool> = (0..nd).map(|v| v >= nr).collect();
-    let sys = cotan_dirichlet_system(&s, &dom.topology, &free);
-    let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth_relief[v] } else { Vec3::zeros() }).collect();
-    // Reference low-pass surface: the coarse fill itself. (Carrying it to O's boundary with
-    // the harmonic extension of O − S would spread the loop's mean relief over the whole hole:
-    // a loop that runs between sparse domes would sink the fill to the domes' base.) Near
-    // the loop the solution blends from O's anchors to S within ≈ one cut-off length.
-    let reference = &s;
     // Seam rows: each loop vertex's full-ring Laplacian (fixed loop and outer ring, free first
-    // fill ring) should be δS plus its synthesized relief, like any hole vertex's.
-    let seam_rows: Vec<ExtraRow> = {
+    // fill ring), with the loop vertex and its area.
+    let (seam_rows, seam_loop): (Vec<ExtraRow>, Vec<(u32, f64)>) = {
         let (hw, _) = cotan_weights(&s, &dom.topology);
         let areas = vertex_areas(&s, &dom.topology);
         dom.hole_loop
@@ -207,15 +124,116 @@ pub fn relief_fill(
                     entries[0].1 += w;
                 }
                 let a = areas[l as usize];
-                let target = (delta_s[l as usize] + frames[l as usize].transpose() * synth_relief[l as usize]) * a;
-                ExtraRow { entries, target, weight: 1.0 / a }
+                (ExtraRow { entries, weight: 1.0 / a }, (l, a))
             })
-            .collect()
+            .unzip()
     };
-    let mut x = dom.positions.clone();
     let mu = drift_weight(DRIFT_CUTOFF_WINDOWS * window);
-    reconstruct(&sys, &delta, reference, mu, &seam_rows, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
-    times.push(StageTime { stage: Stage::Reconstruct.name(), seconds: t.elapsed().as_secs_f64() });
+    let (normals, ring, mut x, synth, state) = std::thread::scope(|scope| -> Result<_, String> {
+        let factoring = {
+            let (s, topo) = (&s, &dom.topology);
+            let sys = cotan_dirichlet_system(s, topo, &free);
+            scope.spawn(move || (BilaplacianLowpass::new(s, topo, 1.0 / kc.powi(4)), Reconstruction::new(sys, mu, seam_rows)))
+        };
+        let t = begin(Stage::Parameterize)?;
+        let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
+        let normals = vertex_normals(&s, &dom.topology);
+        let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
+        let jac = jacobian_world_to_uv(&normals, &s, &dom.topology, &uv);
+        let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
+        times.push(StageTime { stage: Stage::Parameterize.name(), seconds: t.elapsed().as_secs_f64() });
+
+        let t = begin(Stage::Synthesize)?;
+        let mut state = vec![ReliefState::Known; nd];
+        for v in nr..nd {
+            state[v] = ReliefState::Unknown;
+        }
+        // One-sided Laplacians (the loop's, the rim's) are no data (DESIGN §2.5).
+        for &v in dom.hole_loop.iter().chain(&dom.rim) {
+            state[v as usize] = ReliefState::Invalid;
+        }
+        // Or, with `loop_relief: synthesized`, the loop's full-ring relief is synthesized first.
+        let loop_syn = params.loop_relief == LoopRelief::Synthesized;
+        if loop_syn {
+            for &v in &dom.hole_loop {
+                state[v as usize] = ReliefState::Unknown;
+            }
+        }
+        let relief: Vec<Vec3> = (0..nd)
+            .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
+            .collect();
+        let (spiral, ring) = hole_rings(&dom);
+        let order = if loop_syn { dom.hole_loop.iter().copied().chain(spiral).collect() } else { spiral };
+        // A narrow region (a small hole, a surface that runs out) may hold no complete window of
+        // the requested size: shrink the window, and say so.
+        let mut signature = params.signature.clone();
+        let synth = loop {
+            let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), unit };
+            match synthesize(input, &signature, params.search, params.order, &order, canceled) {
+                Err(SynthesisError::NoExemplar(n)) if n > 3 => {
+                    signature.size = n - 2;
+                    patch.warnings.push(format!(
+                        "no complete {n}×{n} signature window around the hole; using {0}×{0}",
+                        signature.size
+                    ));
+                }
+                other => break other.map_err(|e| e.to_string())?,
+            }
+        };
+        times.push(StageTime { stage: Stage::Synthesize.name(), seconds: t.elapsed().as_secs_f64() });
+
+        // Net sources in the synthesized relief (half a dome copied next to the other half of
+        // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
+        // from the exemplars' mean inside the hole. A complete feature's Laplacian integrates to
+        // ≈ 0 and passes untouched. (The stage includes any wait for the factorizations.)
+        let t = begin(Stage::Highpass)?;
+        let (lowpass, reconstruction) = factoring.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let lowpass = lowpass.map_err(|e| format!("relief low-pass: {e}"))?;
+        let reconstruction = reconstruction.map_err(|e| format!("reconstruction: {e}"))?;
+        let mut synth_relief = synth.relief.clone();
+        {
+            let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
+            let mean = if count > 0 { sum / count as f64 } else { Vec3::zeros() };
+            let dev: Vec<Vec3> = (0..nd).map(|v| if state[v] == ReliefState::Invalid { Vec3::zeros() } else { synth_relief[v] - mean }).collect();
+            let low = lowpass.apply(&dev).map_err(|e| format!("relief low-pass: {e}"))?;
+            for v in nr..nd {
+                synth_relief[v] -= low[v];
+            }
+            if loop_syn {
+                for &l in &dom.hole_loop {
+                    synth_relief[l as usize] -= low[l as usize];
+                }
+            } else {
+                // The loop's relief (the target of the seam rows): the mean of its neighbours',
+                // the surface's on one side and the synthesized on the other.
+                for &l in &dom.hole_loop {
+                    let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
+                    if !nb.is_empty() {
+                        synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
+                    }
+                }
+            }
+        }
+        times.push(StageTime { stage: Stage::Highpass.name(), seconds: t.elapsed().as_secs_f64() });
+        // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
+        let t = begin(Stage::Reconstruct)?;
+        let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth_relief[v] } else { Vec3::zeros() }).collect();
+        // Reference low-pass surface: the coarse fill itself. (Carrying it to O's boundary with
+        // the harmonic extension of O − S would spread the loop's mean relief over the whole hole:
+        // a loop that runs between sparse domes would sink the fill to the domes' base.) Near
+        // the loop the solution blends from O's anchors to S within ≈ one cut-off length.
+        let reference = &s;
+        // Seam rows: each loop vertex's full-ring Laplacian should be δS plus its synthesized
+        // relief, like any hole vertex's.
+        let seam_targets: Vec<Vec3> = seam_loop
+            .iter()
+            .map(|&(l, a)| (delta_s[l as usize] + frames[l as usize].transpose() * synth_relief[l as usize]) * a)
+            .collect();
+        let mut x = dom.positions.clone();
+        reconstruction.solve(&delta, reference, &seam_targets, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
+        times.push(StageTime { stage: Stage::Reconstruct.name(), seconds: t.elapsed().as_secs_f64() });
+        Ok((normals, ring, x, synth, state))
+    })?;
 
     // The integrated relief is blurred, lower than the surroundings' and may spike: give the
     // hole vertices their sources' heights, then match the heights' distribution to the
