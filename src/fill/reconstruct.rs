@@ -167,3 +167,121 @@ impl BilaplacianLowpass {
         self.solver.solve(&rhs)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::laplacian::{cotan_dirichlet_system, laplacian_coordinates};
+    use crate::mesh::generate::square_grid;
+    use crate::mesh::topology::Topology;
+
+    /// A 41×41 grid with a smooth bump, its topology and the free (interior) vertices.
+    fn bumpy_grid() -> (Vec<Vec3>, Topology, Vec<bool>) {
+        let mut m = square_grid(40, 40, 1.0);
+        for p in &mut m.positions {
+            p.z = 2.0 * (-((p.x - 20.0).powi(2) + (p.y - 20.0).powi(2)) / 60.0).exp();
+        }
+        let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
+        let free = (0..m.positions.len() as u32).map(|v| !topo.is_boundary_vertex(v)).collect();
+        (m.positions, topo, free)
+    }
+
+    fn max_error(a: &[Vec3], b: &[Vec3]) -> f64 {
+        a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
+    }
+
+    /// With μ = 0 the normal equations are the thesis' Dirichlet problem: a mesh's own δ with
+    /// its boundary anchored gives the mesh back, from any start, whatever the reference.
+    #[test]
+    fn without_drift_weight_the_mesh_returns_from_its_own_laplacians() {
+        let (pos, topo, free) = bumpy_grid();
+        let delta = laplacian_coordinates(&pos, &topo);
+        let rec = Reconstruction::new(cotan_dirichlet_system(&pos, &topo, &free), 0.0, Vec::new()).unwrap();
+        let mut x: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { Vec3::new(5.0, -1.0, 3.0) } else { *p }).collect();
+        let far = vec![Vec3::new(100.0, 100.0, 100.0); pos.len()];
+        rec.solve(&delta, &far, &[], &mut x).unwrap();
+        assert!(max_error(&x, &pos) < 1e-8, "round trip error {}", max_error(&x, &pos));
+    }
+
+    /// The drift weight pulls toward the reference: with δ = 0 (a membrane) and the flat grid
+    /// as reference, μ = 0 gives the membrane over the anchors (lifted by 1), and the anchors'
+    /// influence reaches ≈ μ^(−1/4) inward: at the centre, 20 edges from them, μ = 10⁻⁴
+    /// (reach 10) keeps part of the lift, μ = 10⁻² (reach 3) and μ = 1 almost none. (The
+    /// fourth-order energy may overshoot a little: it has no maximum principle.)
+    #[test]
+    fn drift_weight_pulls_toward_the_reference() {
+        let (pos, topo, free) = bumpy_grid();
+        let zero = vec![Vec3::zeros(); pos.len()];
+        // anchors: the boundary lifted by 1; reference: the flat grid at z = 0
+        let anchored: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { *p } else { Vec3::new(p.x, p.y, 1.0) }).collect();
+        let flat: Vec<Vec3> = pos.iter().map(|p| Vec3::new(p.x, p.y, 0.0)).collect();
+        let centre = pos.iter().position(|p| (p.x - 20.0).abs() < 1e-9 && (p.y - 20.0).abs() < 1e-9).unwrap();
+        let mut heights = Vec::new();
+        for mu in [0.0, 1e-4, 1e-2, 1.0] {
+            let rec = Reconstruction::new(cotan_dirichlet_system(&flat, &topo, &free), mu, Vec::new()).unwrap();
+            let mut x = anchored.clone();
+            rec.solve(&zero, &flat, &[], &mut x).unwrap();
+            heights.push(x[centre].z);
+        }
+        assert!((heights[0] - 1.0).abs() < 1e-8, "membrane over anchors at 1: {heights:?}");
+        assert!(heights[1] > 0.1 && heights[1] < 0.9, "μ = 1e-4 should keep part of the lift: {heights:?}");
+        assert!(heights[2].abs() < 0.05 && heights[3].abs() < 0.01, "a strong pull keeps the reference: {heights:?}");
+    }
+
+    /// An extra row's target is met when it is consistent with the mesh: the loop rows of the
+    /// relief fill, here the Laplacian rows of two interior vertices with their own δ.
+    #[test]
+    fn consistent_extra_rows_keep_the_round_trip() {
+        let (pos, topo, free) = bumpy_grid();
+        let delta = laplacian_coordinates(&pos, &topo);
+        let (lower, _) = crate::geometry::laplacian::cotan_matrix_lower(&pos, &topo);
+        let areas = crate::geometry::laplacian::vertex_areas(&pos, &topo);
+        let mut rows = Vec::new();
+        let mut targets = Vec::new();
+        for v in [300u32, 900] {
+            // row v of Lc: −Σ w (x_u − x_v) = (Lc x)_v, and A_v δ_v is its value on the mesh
+            let mut entries = Vec::new();
+            for &(i, j, w) in &lower {
+                if i == v as usize {
+                    entries.push((j as u32, w));
+                } else if j == v as usize {
+                    entries.push((i as u32, w));
+                }
+            }
+            let value: Vec3 = entries.iter().map(|&(u, w)| pos[u as usize] * w).sum();
+            targets.push(value);
+            rows.push(ExtraRow { entries, weight: 1.0 / areas[v as usize] });
+        }
+        let rec = Reconstruction::new(cotan_dirichlet_system(&pos, &topo, &free), 0.0, rows).unwrap();
+        let mut x: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { Vec3::zeros() } else { *p }).collect();
+        rec.solve(&delta, &pos, &targets, &mut x).unwrap();
+        assert!(max_error(&x, &pos) < 1e-8, "round trip error {}", max_error(&x, &pos));
+        assert!(rec.solve(&delta, &pos, &targets[..1], &mut x).is_err(), "a missing target is an error");
+    }
+
+    /// The low-pass has gain 1 at wavenumber 0 and `1/(1 + t·k⁴)` for a wave: on the grid a
+    /// constant passes, and a sine across the grid is damped by the predicted factor.
+    #[test]
+    fn bilaplacian_lowpass_gain_follows_one_over_one_plus_t_k4() {
+        let m = square_grid(60, 60, 1.0);
+        let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
+        let wavelength = 15.0;
+        let k = 2.0 * std::f64::consts::PI / wavelength;
+        let t = 1.0 / k.powi(4); // predicted gain 1/2
+        let lp = BilaplacianLowpass::new(&m.positions, &topo, t).unwrap();
+        let constant = vec![Vec3::new(1.0, -2.0, 0.5); m.positions.len()];
+        assert!(max_error(&lp.apply(&constant).unwrap(), &constant) < 1e-9);
+        let wave: Vec<Vec3> = m.positions.iter().map(|p| Vec3::new((k * p.x).sin(), 0.0, 0.0)).collect();
+        let out = lp.apply(&wave).unwrap();
+        // away from the free boundary, the ratio of the output to the input
+        let (mut num, mut den) = (0.0, 0.0);
+        for (p, (o, w)) in m.positions.iter().zip(out.iter().zip(&wave)) {
+            if (20.0..=40.0).contains(&p.x) && (20.0..=40.0).contains(&p.y) {
+                num += o.x * w.x;
+                den += w.x * w.x;
+            }
+        }
+        let gain = num / den;
+        assert!((gain - 0.5).abs() < 0.05, "gain {gain}, predicted 0.5");
+    }
+}
