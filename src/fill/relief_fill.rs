@@ -133,7 +133,10 @@ pub fn relief_fill(
         let factoring = {
             let (s, topo) = (&s, &dom.topology);
             let sys = cotan_dirichlet_system(s, topo, &free);
-            scope.spawn(move || (BilaplacianLowpass::new(s, topo, 1.0 / kc.powi(4)), Reconstruction::new(sys, mu, seam_rows)))
+            std::thread::Builder::new()
+                .name("meshmend-factor".into())
+                .spawn_scoped(scope, move || (BilaplacianLowpass::new(s, topo, 1.0 / kc.powi(4)), Reconstruction::new(sys, mu, seam_rows)))
+                .map_err(|e| format!("could not start the factorization thread: {e}"))?
         };
         let t = begin(Stage::Parameterize)?;
         let uv = mean_value_unit_square(&s, &dom.topology, &dom.rim).map_err(|e| format!("parameterization: {e}"))?;
