@@ -51,7 +51,7 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
     let HeightFrame { s, o, normals, topo, n_region, ring, ramp_rings } = *frame;
     let nd = x.len();
     let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
-    let dh: Vec<Option<f64>> = (n_region..nd)
+    let mut dh: Vec<Option<f64>> = (n_region..nd)
         .map(|v| {
             let src = sources[v] as usize;
             (src < n_region).then(|| height(o, src) - height(x, v))
@@ -60,7 +60,6 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
     // Neighbours copied from different sources differ in height at the vertex scale (speckle:
     // the noise-band fill came out 1.85× rougher than its surroundings, mean |z − ring mean|);
     // a few halving steps toward the ring's mean change leave features alone (1.2×).
-    let mut dh = dh;
     for _ in 0..COPY_SMOOTHING_STEPS {
         let prev = dh.clone();
         for (i, d) in dh.iter_mut().enumerate() {

@@ -31,6 +31,30 @@ pub struct ExtraRow {
     pub weight: f64,
 }
 
+/// The full rows of a symmetric `n × n` matrix given by its lower-triangle triplets.
+fn symmetric_rows(n: usize, lower: &[(usize, usize, f64)]) -> Vec<Vec<(usize, f64)>> {
+    let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for &(i, j, w) in lower {
+        rows[i].push((j, w));
+        if i != j {
+            rows[j].push((i, w));
+        }
+    }
+    rows
+}
+
+/// Appends the lower triangle of `scale · rᵀr` for one sparse row `r` (its contribution to a
+/// least-squares normal matrix).
+fn push_row_square(row: &[(usize, f64)], scale: f64, trip: &mut Vec<(usize, usize, f64)>) {
+    for &(j, lj) in row {
+        for &(k, lk) in row {
+            if k <= j {
+                trip.push((j, k, lj * lk * scale));
+            }
+        }
+    }
+}
+
 /// The reconstruction's normal equations over the free vertices of a [`DirichletSystem`]
 /// (whose weights and areas come from S), factored once. The matrix depends only on S, `μ`
 /// and the extra rows' coefficients, so it can be factored before the relief is synthesized.
@@ -49,35 +73,16 @@ pub struct Reconstruction {
 impl Reconstruction {
     pub fn new(sys: DirichletSystem, mu: f64, extra: Vec<ExtraRow>) -> Result<Self, SolveError> {
         let n = sys.dim();
-        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-        for &(i, j, w) in &sys.lower {
-            rows[i].push((j, w));
-            if i != j {
-                rows[j].push((i, w));
-            }
-        }
+        let rows = symmetric_rows(n, &sys.lower);
         let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
         for (i, row) in rows.iter().enumerate() {
-            let inv_a = 1.0 / sys.areas[i].max(f64::MIN_POSITIVE);
-            for &(j, lj) in row {
-                for &(k, lk) in row {
-                    if k <= j {
-                        trip.push((j, k, lj * lk * inv_a));
-                    }
-                }
-            }
+            push_row_square(row, 1.0 / sys.areas[i].max(f64::MIN_POSITIVE), &mut trip);
             trip.push((i, i, mu * sys.areas[i]));
         }
         for row in &extra {
             let free_part: Vec<(usize, f64)> =
                 row.entries.iter().filter(|&&(v, _)| sys.row_of[v as usize] != u32::MAX).map(|&(v, c)| (sys.row_of[v as usize] as usize, c)).collect();
-            for &(j, cj) in &free_part {
-                for &(k, ck) in &free_part {
-                    if k <= j {
-                        trip.push((j, k, cj * ck * row.weight));
-                    }
-                }
-            }
+            push_row_square(&free_part, row.weight, &mut trip);
         }
         let solver = SpdSolver::new(n, &trip)?;
         Ok(Reconstruction { sys, rows, mu, extra, solver })
@@ -138,23 +143,9 @@ impl BilaplacianLowpass {
         let raw = crate::geometry::laplacian::vertex_areas(positions, topo);
         let mean_area = raw.iter().sum::<f64>() / n.max(1) as f64;
         let areas: Vec<f64> = raw.iter().map(|&a| a.max(1e-12 * mean_area).max(f64::MIN_POSITIVE)).collect();
-        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-        for &(i, j, w) in &lower {
-            rows[i].push((j, w));
-            if i != j {
-                rows[j].push((i, w));
-            }
-        }
         let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
-        for (k, row) in rows.iter().enumerate() {
-            let s = t / areas[k];
-            for &(j, lj) in row {
-                for &(i, li) in row {
-                    if i <= j {
-                        trip.push((j, i, lj * li * s));
-                    }
-                }
-            }
+        for (k, row) in symmetric_rows(n, &lower).iter().enumerate() {
+            push_row_square(row, t / areas[k], &mut trip);
         }
         for (i, &a) in areas.iter().enumerate() {
             trip.push((i, i, a));

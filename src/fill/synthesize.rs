@@ -104,10 +104,10 @@ impl SignatureTable {
     }
 
     /// Appends one signature (`None`: an unknown sample, stored as zeros).
-    fn push(&mut self, samples: &[Option<Sample>]) {
+    fn push(&mut self, samples: impl IntoIterator<Item = Option<Sample>>) {
         let (st, at) = (self.stride, self.data.len());
         self.data.resize(at + 4 * st, 0.0);
-        for (i, smp) in samples.iter().enumerate() {
+        for (i, smp) in samples.into_iter().enumerate() {
             if let Some(smp) = smp {
                 self.data[at + i] = smp.h;
                 for c in 0..3 {
@@ -133,7 +133,7 @@ struct Query {
 impl Query {
     fn set(&mut self, samples: &[Option<Sample>]) {
         self.table.data.clear();
-        self.table.push(samples);
+        self.table.push(samples.iter().copied());
         self.mask.clear();
         self.mask.extend(samples.iter().map(|s| if s.is_some() { 1.0 } else { 0.0 }));
         self.mask.resize(self.table.stride, 0.0);
@@ -316,8 +316,7 @@ pub fn synthesize(
     };
     let mut ex_sig = SignatureTable::new(ns);
     for (_, w) in &known_windows {
-        let samples: Vec<Option<Sample>> = w.iter().copied().map(Some).collect();
-        ex_sig.push(&samples);
+        ex_sig.push(w.iter().copied().map(Some));
     }
     drop(known_windows);
     let ne = ex_vertex.len();
