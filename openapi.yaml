@@ -935,6 +935,11 @@ components:
           type: boolean
           default: false
           description: Keep the pipeline's intermediate meshes (for inspection; no effect on the result).
+        fairing_continuity:
+          type: integer
+          enum: [1, 2]
+          default: 1
+          description: Continuity of the smooth (Liepa) fill with the surface, as CGAL's fairing_continuity. 1 fairs with the bi-Laplacian (tangent continuity); 2 with the tri-Laplacian over two outer rings (curvature continuity), which follows smooth curved surfaces more closely but carries a textured rim's curvature into the hole. Used by mode smooth and by the relief mode's initial fill.
   examples:
     QueuedJob:
       value:
@@ -966,6 +971,7 @@ components:
           height_match: true
           loop_relief: neighbours
           debug_intermediates: false
+          fairing_continuity: 1
         input:
           name: scan-01.ply
           format: ply
@@ -1016,6 +1022,7 @@ components:
           height_match: true
           loop_relief: neighbours
           debug_intermediates: false
+          fairing_continuity: 1
         input:
           name: scan-01.ply
           format: ply

@@ -242,3 +242,64 @@ fn cancel_during_a_hole_stops_the_smooth_fill() {
     assert!(matches!(result, Err(FillError::Canceled)), "{:?}", result.map(|o| o.report.holes.len()));
     assert!(ctl.0.load(Ordering::Relaxed) > 2, "the hole's own stages checked for cancel");
 }
+
+/// A lattice bent around the y axis into a cylinder of radius `r` (apex along +z).
+fn cylinder(r: f64) -> Mesh {
+    let mut m = triangular_lattice(40.0, 30.0, 0.75);
+    for p in &mut m.positions {
+        let a = (p.x - 20.0) / r;
+        *p = Vec3::new(r * a.sin(), p.y - 15.0, r * a.cos());
+    }
+    m
+}
+
+/// Fill vertices' RMS distance from the cylinder of radius `r` around the y axis.
+fn cylinder_rms(out: &Mesh, n_input: usize, r: f64) -> f64 {
+    let new = &out.positions[n_input..];
+    (new.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / new.len() as f64).sqrt()
+}
+
+#[test]
+fn curvature_fairing_follows_a_cylinder_closer_than_tangent_fairing() {
+    let r = 15.0;
+    let input = cut_hole(&cylinder(r), Vec3::new(0.0, 0.0, r), 7.0);
+    let tangent = fill(&input, &smooth());
+    let curvature = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    for out in [&tangent, &curvature] {
+        check_invariants(&input, &out.mesh, 1);
+    }
+    let n = input.positions.len();
+    let (e1, e2) = (cylinder_rms(&tangent.mesh, n, r), cylinder_rms(&curvature.mesh, n, r));
+    // Δ² cannot reproduce the cylinder's constant curvature across the hole (the fill sags
+    // toward the chord); Δ³ continues the rim's curvature.
+    assert!(e2 < 0.5 * e1, "RMS off the cylinder: tangent {e1:.4}, curvature {e2:.4}");
+    assert!(e2 < 0.005 * r, "curvature-continuous fill off the cylinder by {e2:.4}");
+}
+
+#[test]
+fn curvature_fairing_keeps_a_plane_flat_and_a_sphere_round() {
+    let plane = triangular_lattice(40.0, 40.0, 1.0);
+    let input = cut_hole(&plane, Vec3::new(20.3, 19.7, 0.0), 8.0);
+    let out = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    check_invariants(&input, &out.mesh, 1);
+    for p in &out.mesh.positions[input.positions.len()..] {
+        assert!(p.z.abs() < 1e-9, "fill leaves the plane: z = {}", p.z);
+    }
+    let r = 10.0;
+    let input = cut_hole(&icosphere(r, 4), Vec3::new(0.0, 0.0, r), 3.5);
+    let out = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    check_invariants(&input, &out.mesh, 0);
+    for p in &out.mesh.positions[input.positions.len()..] {
+        let err = (p.norm() - r).abs() / r;
+        assert!(err < 0.01, "fill vertex off the sphere by {:.3}%", err * 100.0);
+    }
+}
+
+#[test]
+fn fairing_continuity_outside_one_and_two_is_rejected() {
+    for bad in ["0", "3"] {
+        let e = FillParams::from_json(&format!(r#"{{"fairing_continuity": {bad}}}"#)).expect_err("rejected");
+        assert_eq!(e.field, "fairing_continuity", "{e}");
+    }
+    assert_eq!(FillParams::from_json(r#"{"fairing_continuity": 2}"#).expect("accepted").fairing_continuity, 2);
+}

@@ -136,3 +136,120 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
     }
     Ok(guarded)
 }
+
+/// Curvature-continuous fairing (the tri-Laplacian Δ³x = 0, CGAL's `fairing_continuity = 2`):
+/// moves the vertices with `free[v]` to minimize the Dirichlet energy of the Laplacian,
+/// `Σ_(i,j) w_ij·|y_i − y_j|²` with `y = A⁻¹·Lc·x` over the edges whose two ends have complete
+/// rings (negative cotangent weights clamped to 0), whose normal equations are the discrete
+/// Δ³x = 0 at the free vertices: the patch continues the surroundings' curvature as well as
+/// their tangent plane. Needs two fixed rings around the free vertices (and their faces).
+/// Returns the number of guarded degenerate triangles.
+pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[bool]) -> Result<usize, FairError> {
+    let topo = Topology::build(positions.len(), faces)?;
+    let (hw, guarded) = cotan_weights(positions, &topo);
+    let areas = vertex_areas(positions, &topo);
+    let n = positions.len();
+    let mean_area = areas.iter().sum::<f64>() / n.max(1) as f64;
+    let inv_area = |k: usize| 1.0 / areas[k].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
+    let mut free_index = vec![u32::MAX; n];
+    let mut nfree = 0usize;
+    for v in 0..n {
+        if free[v] {
+            free_index[v] = nfree as u32;
+            nfree += 1;
+        }
+    }
+    if nfree == 0 {
+        return Ok(guarded);
+    }
+    let edge_weight = |h: u32| {
+        let o = topo.opposite(h);
+        hw[h as usize] + if o == crate::mesh::topology::NONE { 0.0 } else { hw[o as usize] }
+    };
+    // y_k = (Lc·x)_k / A_k as a row over x, for interior vertices
+    let y_row = |k: u32| -> Vec<(u32, f64)> {
+        let ia = inv_area(k as usize);
+        let mut row = vec![(k, 0.0)];
+        for h in topo.outgoing(k) {
+            let w = edge_weight(h);
+            row.push((topo.to(h), -w * ia));
+            row[0].1 += w * ia;
+        }
+        row
+    };
+    // vertices whose y involves a free vertex
+    let mut near = vec![false; n];
+    for v in 0..n as u32 {
+        if free[v as usize] {
+            near[v as usize] = true;
+            for u in topo.neighbors(v) {
+                near[u as usize] = true;
+            }
+        }
+    }
+    let mut acc: Vec<f64> = vec![0.0; n];
+    let mut listed = vec![false; n];
+    let mut touched: Vec<u32> = Vec::new();
+    let mut triplets: Vec<(usize, usize, f64)> = Vec::with_capacity(nfree * 60);
+    let mut rhs = vec![Vec3::zeros(); nfree];
+    for i in 0..n as u32 {
+        if topo.is_boundary_vertex(i) {
+            continue;
+        }
+        for h in topo.outgoing(i) {
+            let j = topo.to(h);
+            // each edge once, both ends interior, one of them touching a free vertex
+            if j < i || topo.is_boundary_vertex(j) || !(near[i as usize] || near[j as usize]) {
+                continue;
+            }
+            let w = edge_weight(h).max(0.0);
+            if w == 0.0 {
+                continue;
+            }
+            for (r, sign) in [(y_row(i), 1.0), (y_row(j), -1.0)] {
+                for (v, c) in r {
+                    if !listed[v as usize] {
+                        listed[v as usize] = true;
+                        touched.push(v);
+                    }
+                    acc[v as usize] += sign * c;
+                }
+            }
+            touched.sort_unstable();
+            let row: Vec<(u32, f64)> = touched.iter().map(|&v| (v, acc[v as usize])).collect();
+            for &v in &touched {
+                acc[v as usize] = 0.0;
+                listed[v as usize] = false;
+            }
+            touched.clear();
+            let mut fixed = Vec3::zeros();
+            for &(v, b) in &row {
+                if !free[v as usize] {
+                    fixed += positions[v as usize] * b;
+                }
+            }
+            for &(a, ba) in &row {
+                let fa = free_index[a as usize];
+                if fa == u32::MAX {
+                    continue;
+                }
+                rhs[fa as usize] -= fixed * (ba * w);
+                for &(b, bb) in &row {
+                    let fb = free_index[b as usize];
+                    if fb != u32::MAX && fb <= fa {
+                        triplets.push((fa as usize, fb as usize, ba * bb * w));
+                    }
+                }
+            }
+        }
+    }
+    let solver = SpdSolver::new(nfree, &triplets).map_err(|e| FairError::Solve(e.to_string()))?;
+    let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
+    for v in 0..n {
+        let fi = free_index[v];
+        if fi != u32::MAX {
+            positions[v] = x[fi as usize];
+        }
+    }
+    Ok(guarded)
+}

@@ -22,7 +22,7 @@ use serde::Serialize;
 
 use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
 use fair::FairError;
-use smooth_fill::{HolePatch, SmoothFillParams, smooth_fill};
+use smooth_fill::{Continuity, HolePatch, SmoothFillParams, smooth_fill};
 
 use crate::mesh::holes::BoundaryLoop;
 use crate::mesh::validate::Prepared;
@@ -205,7 +205,10 @@ fn fill(
 
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
-    let smooth_params = SmoothFillParams::default();
+    let smooth_params = SmoothFillParams {
+        continuity: if params.fairing_continuity == 2 { Continuity::Curvature } else { Continuity::Tangent },
+        ..SmoothFillParams::default()
+    };
     type HoleResult = (HolePatch, Option<relief_fill::ReliefInfo>, Option<relief_fill::ReliefDebug>);
     let patches: Vec<Result<HoleResult, FillError>> = selected
         .par_iter()

@@ -235,6 +235,16 @@ pub struct FillParams {
     pub loop_relief: LoopRelief,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,
+    /// Continuity of the smooth (Liepa) fill with the surface, as CGAL's
+    /// `fairing_continuity`: `1` (default, DESIGN §2.4) fairs with Δ²x = 0, the loop and its
+    /// outer ring fixed (tangent continuity); `2` with Δ³x = 0 over two outer rings (curvature
+    /// continuity). `2` follows a smooth curved base much more closely (public cases,
+    /// dist_rms: bunny scan 0.94 → 0.31, cylinder 0.96 → 0.62) but carries a textured rim's
+    /// curvature into the hole: on 36 patterned holes the mean dist_rms rises 0.47 → 0.83, on
+    /// 15 scan holes it is unchanged (0.665 → 0.668, better on 8). Used by `mode: smooth` and
+    /// by the relief mode's initial fill; the relief mode's coarse surface stays
+    /// tangent-continuous. README, Decisions.
+    pub fairing_continuity: u8,
 }
 
 impl Default for FillParams {
@@ -252,6 +262,7 @@ impl Default for FillParams {
             height_match: true,
             loop_relief: LoopRelief::default(),
             debug_intermediates: false,
+            fairing_continuity: 1,
         }
     }
 }
@@ -290,6 +301,9 @@ impl FillParams {
         }
         if s.relax_iterations > 100 {
             return bad("smoothing.relax_iterations", format!("must be at most 100, got {}", s.relax_iterations));
+        }
+        if !(1..=2).contains(&self.fairing_continuity) {
+            return bad("fairing_continuity", format!("must be 1 (tangent) or 2 (curvature), got {}", self.fairing_continuity));
         }
         let g = &self.signature;
         if g.size % 2 == 0 || !(3..=31).contains(&g.size) {

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use super::fair::{FairError, fair_patch};
+use super::fair::{FairError, fair_patch, fair_patch_curvature};
 use super::refine::{Patch, RefineError, RefineParams, refine_patch};
 use super::triangulate::{TriangulateParams, triangulate_hole};
 use super::{Stage, StageTime};
@@ -14,6 +14,18 @@ use crate::mesh::Vec3;
 pub struct SmoothFillParams {
     pub triangulate: TriangulateParams,
     pub refine: RefineParams,
+    /// Fairing order (default [`Continuity::Tangent`], DESIGN §2.4 step 3).
+    pub continuity: Continuity,
+}
+
+/// How the faired patch meets the surface.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Continuity {
+    /// Δ²x = 0 with the loop and its outer ring fixed: tangent planes continue.
+    #[default]
+    Tangent,
+    /// Δ³x = 0 with the loop and two outer rings fixed: curvature continues too.
+    Curvature,
 }
 
 /// A hole's new geometry. Face indices below `base` name original vertices; an index `i ≥
@@ -126,7 +138,22 @@ pub fn smooth_fill(
     }
     let mut local_positions = patch.positions.clone();
     let mut local_faces = patch.triangles.clone();
-    let mut ring_faces: Vec<u32> = loop_vertices.iter().flat_map(|&v| topo.vertex_faces(v)).collect();
+    // Faces around the loop: the loop's own (tangent fairing reads the outer ring), or those of
+    // the loop and its first two outer rings (curvature fairing reads two rings, and the
+    // second ring's Laplacian needs its whole fan).
+    let outer_rings = if params.continuity == Continuity::Curvature { 2 } else { 0 };
+    let mut around: Vec<u32> = loop_vertices.to_vec();
+    {
+        let mut seen: std::collections::HashSet<u32> = loop_vertices.iter().copied().collect();
+        let mut frontier: Vec<u32> = loop_vertices.to_vec();
+        for _ in 0..outer_rings {
+            let mut next: Vec<u32> = frontier.iter().flat_map(|&v| topo.neighbors(v)).filter(|&u| seen.insert(u)).collect();
+            next.sort_unstable();
+            around.extend_from_slice(&next);
+            frontier = next;
+        }
+    }
+    let mut ring_faces: Vec<u32> = around.iter().flat_map(|&v| topo.vertex_faces(v)).collect();
     ring_faces.sort_unstable();
     ring_faces.dedup();
     for f in ring_faces {
@@ -139,7 +166,10 @@ pub fn smooth_fill(
         local_faces.push(lf);
     }
     let free: Vec<bool> = (0..local_positions.len()).map(|i| i >= n && i < np).collect();
-    let guarded = fair_patch(&mut local_positions, &local_faces, &free)?;
+    let guarded = match params.continuity {
+        Continuity::Tangent => fair_patch(&mut local_positions, &local_faces, &free)?,
+        Continuity::Curvature => fair_patch_curvature(&mut local_positions, &local_faces, &free)?,
+    };
     if guarded > 0 {
         warnings.push(format!("{guarded} near-degenerate triangle(s) guarded in the fairing weights"));
     }
