@@ -45,10 +45,15 @@ fn fill_with(input: &Mesh, params: &FillParams) -> FillOutcome {
 /// (RMS of the fill's centred relief, RMS of the truth's at the same points, correlation),
 /// over the new vertices in the hole's core (away from the anchored boundary).
 fn relief_stats(input: &Mesh, out: &Mesh, h: fn(f64, f64) -> f64) -> (f64, f64, f64) {
+    relief_stats_around(input, out, h, CENTER, HOLE_RADIUS)
+}
+
+/// [`relief_stats`] for a hole of `radius` around `center`.
+fn relief_stats_around(input: &Mesh, out: &Mesh, h: fn(f64, f64) -> f64, center: (f64, f64), radius: f64) -> (f64, f64, f64) {
     let new = &out.positions[input.positions.len()..];
     let core: Vec<&Vec3> = new
         .iter()
-        .filter(|p| ((p.x - CENTER.0).powi(2) + (p.y - CENTER.1).powi(2)).sqrt() < HOLE_RADIUS - 2.0)
+        .filter(|p| ((p.x - center.0).powi(2) + (p.y - center.1).powi(2)).sqrt() < radius - 2.0)
         .collect();
     assert!(core.len() > 100, "core has {} vertices", core.len());
     let f: Vec<f64> = core.iter().map(|p| p.z).collect();
@@ -175,4 +180,26 @@ fn progress_names_each_stage_of_a_hole() {
         "highpass", "reconstruct", "heights", "relax", "coarse_fill", "assemble",
     ];
     assert_eq!(seen, expected);
+}
+
+/// A hole big enough that its ring holds more exemplars than fast search matches the first
+/// ring against exactly (the nearest 4,096 in (u, v)): the domes still continue.
+#[test]
+fn large_hole_fast_search_continues_the_domes() {
+    let (center, radius) = ((70.3, 69.6), 24.0);
+    let mut truth = triangular_lattice(140.0, 140.0, 1.0);
+    for p in &mut truth.positions {
+        p.z = domes(p.x, p.y);
+    }
+    let input = cut_hole(&truth, Vec3::new(center.0, center.1, 0.0), radius);
+    let smooth = fill(&input, Mode::Smooth, Search::Fast);
+    let relief = fill(&input, Mode::Relief, Search::Fast);
+    check_closed_and_untouched(&input, &relief.mesh);
+    let exemplars = relief.report.holes[0].exemplars.expect("relief ran");
+    assert!(exemplars > 4096, "the hole needs more exemplars than the exact ring reads, got {exemplars}");
+    let (_, _, s_corr) = relief_stats_around(&input, &smooth.mesh, domes, center, radius);
+    let (rms, truth_rms, corr) = relief_stats_around(&input, &relief.mesh, domes, center, radius);
+    eprintln!("large hole: {exemplars} exemplars, rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})");
+    assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
+    assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
 }

@@ -10,8 +10,9 @@
 //! the exemplar whose signature is nearest over the samples known so far.
 //!
 //! Search: `Exact` compares every exemplar (the thesis' brute force, parallel over exemplars).
-//! `Fast` compares every exemplar only for the first ring of hole vertices (whose windows are
-//! mostly surrounding surface), then k-coherence candidates — the sources of already
+//! `Fast` compares exemplars exhaustively only for the first ring of hole vertices (whose
+//! windows are mostly surrounding surface; at most the [`EXACT_RING_EXEMPLARS`] nearest in
+//! (u, v)), then k-coherence candidates — the sources of already
 //! synthesized neighbours shifted by the neighbour's offset, mapped between the two places
 //! through their Jacobians — plus a fixed stride of global candidates. A final coherence pass
 //! re-matches every hole vertex with its now complete window.
@@ -187,6 +188,13 @@ const HISTOGRAM_BINS: usize = 16;
 
 /// Number of global candidates per vertex in fast search.
 const GLOBAL_CANDIDATES: usize = 24;
+
+/// Fast search matches the hole's first ring exactly, but over at most this many exemplars:
+/// those nearest to the vertex in (u, v) (ties by index). Every public case and test hole has
+/// fewer (3,074 at most), so their output is unchanged; on large holes the exact ring read the
+/// whole exemplar table per vertex and grew as domain^1.5 (101k-vertex domain: 3.6 of the
+/// synthesis' 5.5 s, bound by memory bandwidth).
+const EXACT_RING_EXEMPLARS: usize = 4096;
 
 pub fn synthesize(
     input: SynthesisInput<'_>,
@@ -385,6 +393,32 @@ pub fn synthesize(
             .reduce(|| (f32::INFINITY, usize::MAX), better)
             .1
     };
+    // The same minimum over a candidate list (`better` is order-independent).
+    let best_exact_among = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
+        cands
+            .par_iter()
+            .fold(
+                || (f32::INFINITY, usize::MAX),
+                |best, &e| better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e)),
+            )
+            .reduce(|| (f32::INFINITY, usize::MAX), better)
+            .1
+    };
+    // The EXACT_RING_EXEMPLARS exemplars nearest to vertex v in (u, v), by (distance, index).
+    let mut near_buf: Vec<(f64, usize)> = Vec::new();
+    let mut near_exemplars = |v: u32, out: &mut Vec<usize>| {
+        let p = input.uv[v as usize];
+        near_buf.clear();
+        near_buf.extend(ex_vertex.iter().enumerate().map(|(e, &x)| {
+            let q = input.uv[x as usize];
+            ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2), e)
+        }));
+        let by = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        near_buf.select_nth_unstable_by(EXACT_RING_EXEMPLARS - 1, by);
+        out.clear();
+        out.extend(near_buf[..EXACT_RING_EXEMPLARS].iter().map(|x| x.1));
+        out.sort_unstable();
+    };
     let mut sources = vec![u32::MAX; nv];
     let mut evaluations = 0u64;
     let hole_windows: Vec<Window> = hole_order.par_iter().map(|&v| window_of(v as usize, false).expect("incomplete windows are kept")).collect();
@@ -434,9 +468,13 @@ pub fn synthesize(
                 }
             }
             let exact = search == Search::Exact || (pass == 0 && is_hole_first_ring[oi]);
-            let e = if exact {
+            let e = if exact && (search == Search::Exact || ne <= EXACT_RING_EXEMPLARS) {
                 evaluations += ne as u64;
                 best_exact(&query, &bin_factor)
+            } else if exact {
+                near_exemplars(v, &mut cands);
+                evaluations += cands.len() as u64;
+                best_exact_among(&cands, &query, &bin_factor)
             } else {
                 cands.clear();
                 for u in input.topo.neighbors(v) {
