@@ -48,14 +48,7 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
     let (hw, guarded) = cotan_weights(positions, &topo);
     let areas = vertex_areas(positions, &topo);
     let n = positions.len();
-    let mut free_index = vec![u32::MAX; n];
-    let mut nfree = 0usize;
-    for v in 0..n {
-        if free[v] {
-            free_index[v] = nfree as u32;
-            nfree += 1;
-        }
-    }
+    let (free_index, nfree) = free_indices(free);
     if nfree == 0 {
         return Ok(guarded);
     }
@@ -97,26 +90,7 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
         }
         row[0].1 = diag;
         let inv_a = 1.0 / areas[k as usize].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
-        // fixed part of this row's Laplacian
-        let mut fixed = Vec3::zeros();
-        for &(j, l) in &row {
-            if !free[j as usize] {
-                fixed += positions[j as usize] * l;
-            }
-        }
-        for &(i, li) in &row {
-            let fi = free_index[i as usize];
-            if fi == u32::MAX {
-                continue;
-            }
-            rhs[fi as usize] -= fixed * (li * inv_a);
-            for &(j, lj) in &row {
-                let fj = free_index[j as usize];
-                if fj != u32::MAX && fj <= fi {
-                    triplets.push((fi as usize, fj as usize, li * lj * inv_a));
-                }
-            }
-        }
+        push_energy_row(&row, inv_a, positions, &free_index, &mut triplets, &mut rhs);
     }
     for v in 0..n {
         let fi = free_index[v];
@@ -126,14 +100,7 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
             rhs[fi as usize] += positions[v] * w;
         }
     }
-    let solver = SpdSolver::new(nfree, &triplets).map_err(|e| FairError::Solve(e.to_string()))?;
-    let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
-    for v in 0..n {
-        let fi = free_index[v];
-        if fi != u32::MAX {
-            positions[v] = x[fi as usize];
-        }
-    }
+    solve_free(positions, &free_index, nfree, &triplets, &rhs)?;
     Ok(guarded)
 }
 
@@ -151,14 +118,7 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
     let n = positions.len();
     let mean_area = areas.iter().sum::<f64>() / n.max(1) as f64;
     let inv_area = |k: usize| 1.0 / areas[k].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
-    let mut free_index = vec![u32::MAX; n];
-    let mut nfree = 0usize;
-    for v in 0..n {
-        if free[v] {
-            free_index[v] = nfree as u32;
-            nfree += 1;
-        }
-    }
+    let (free_index, nfree) = free_indices(free);
     if nfree == 0 {
         return Ok(guarded);
     }
@@ -222,34 +182,60 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
                 listed[v as usize] = false;
             }
             touched.clear();
-            let mut fixed = Vec3::zeros();
-            for &(v, b) in &row {
-                if !free[v as usize] {
-                    fixed += positions[v as usize] * b;
-                }
-            }
-            for &(a, ba) in &row {
-                let fa = free_index[a as usize];
-                if fa == u32::MAX {
-                    continue;
-                }
-                rhs[fa as usize] -= fixed * (ba * w);
-                for &(b, bb) in &row {
-                    let fb = free_index[b as usize];
-                    if fb != u32::MAX && fb <= fa {
-                        triplets.push((fa as usize, fb as usize, ba * bb * w));
-                    }
-                }
-            }
+            push_energy_row(&row, w, positions, &free_index, &mut triplets, &mut rhs);
         }
     }
-    let solver = SpdSolver::new(nfree, &triplets).map_err(|e| FairError::Solve(e.to_string()))?;
-    let x = solver.solve(&rhs).map_err(|e| FairError::Solve(e.to_string()))?;
-    for v in 0..n {
-        let fi = free_index[v];
-        if fi != u32::MAX {
-            positions[v] = x[fi as usize];
-        }
-    }
+    solve_free(positions, &free_index, nfree, &triplets, &rhs)?;
     Ok(guarded)
+}
+
+/// Each free vertex's index among the free ones (`u32::MAX` for a fixed vertex), and their
+/// count.
+fn free_indices(free: &[bool]) -> (Vec<u32>, usize) {
+    let mut free_index = vec![u32::MAX; free.len()];
+    let mut nfree = 0usize;
+    for (v, &f) in free.iter().enumerate() {
+        if f {
+            free_index[v] = nfree as u32;
+            nfree += 1;
+        }
+    }
+    (free_index, nfree)
+}
+
+/// Adds the energy term `w·|Σ_j row_j·x_j|²` to the normal equations over the free vertices
+/// (lower triangle of the matrix in `triplets`, right-hand side `rhs`): the fixed vertices'
+/// part of the row moves to the right-hand side.
+fn push_energy_row(row: &[(u32, f64)], w: f64, positions: &[Vec3], free_index: &[u32], triplets: &mut Vec<(usize, usize, f64)>, rhs: &mut [Vec3]) {
+    let mut fixed = Vec3::zeros();
+    for &(j, c) in row {
+        if free_index[j as usize] == u32::MAX {
+            fixed += positions[j as usize] * c;
+        }
+    }
+    for &(i, ci) in row {
+        let fi = free_index[i as usize];
+        if fi == u32::MAX {
+            continue;
+        }
+        rhs[fi as usize] -= fixed * (ci * w);
+        for &(j, cj) in row {
+            let fj = free_index[j as usize];
+            if fj != u32::MAX && fj <= fi {
+                triplets.push((fi as usize, fj as usize, ci * cj * w));
+            }
+        }
+    }
+}
+
+/// Solves the normal equations and writes the free vertices' positions.
+fn solve_free(positions: &mut [Vec3], free_index: &[u32], nfree: usize, triplets: &[(usize, usize, f64)], rhs: &[Vec3]) -> Result<(), FairError> {
+    let solver = SpdSolver::new(nfree, triplets).map_err(|e| FairError::Solve(e.to_string()))?;
+    let x = solver.solve(rhs).map_err(|e| FairError::Solve(e.to_string()))?;
+    for (p, &fi) in positions.iter_mut().zip(free_index) {
+        if fi != u32::MAX {
+            *p = x[fi as usize];
+        }
+    }
+    Ok(())
 }
