@@ -577,7 +577,7 @@ components:
           $ref: '#/components/schemas/State'
         stage:
           type: [string, 'null']
-          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `heights`, `relax`, then `coarse_fill` as each hole is done, `assemble`, `write`.
+          description: Pipeline stage while running - `load`, `select`, then per hole `triangulate`, `refine`, `fair` and in relief mode `offset`, `smooth`, `laplacian`, `parameterize`, `synthesize`, `highpass`, `reconstruct`, `heights`, `relax`, `seam`, then `coarse_fill` as each hole is done, `assemble`, `write`.
         progress:
           type: number
           minimum: 0
@@ -926,6 +926,10 @@ components:
           type: boolean
           default: true
           description: Relief mode - after the reconstruction, quantile-match the fill's relief heights to the surroundings' (centred on the fill's mean, ramped in over one window from the boundary).
+        seam_repair:
+          type: boolean
+          default: true
+          description: Relief mode - after the relaxation, fair the hole-rim edges whose dihedral angle exceeds the 95th percentile of the surface's own edges within three rings of the hole.
         loop_relief:
           type: string
           description: Relief mode - the hole boundary's relief (the seam's target) is the mean of its neighbours' (`neighbours`) or synthesized like a hole vertex (`synthesized`; continues patterns better, costs scans some shape).
@@ -970,6 +974,7 @@ components:
           copy_heights: true
           height_match: true
           loop_relief: neighbours
+          seam_repair: true
           debug_intermediates: false
           fairing_continuity: 1
         input:
@@ -1021,6 +1026,7 @@ components:
           copy_heights: true
           height_match: true
           loop_relief: neighbours
+          seam_repair: true
           debug_intermediates: false
           fairing_continuity: 1
         input:

@@ -41,8 +41,8 @@ impl Control for Deadline {
 }
 
 const SMOOTH_STAGES: [&str; 3] = ["triangulate", "refine", "fair"];
-const RELIEF_STAGES: [&str; 12] =
-    ["triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize", "highpass", "reconstruct", "heights", "relax"];
+const RELIEF_STAGES: [&str; 13] =
+    ["triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize", "highpass", "reconstruct", "heights", "relax", "seam"];
 
 /// Least-squares slope of log y vs log x.
 fn loglog_slope(pts: &[(f64, f64)]) -> Option<f64> {

@@ -177,7 +177,7 @@ fn progress_names_each_stage_of_a_hole() {
     let seen = ctl.0.into_inner().unwrap();
     let expected = [
         "select", "triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize",
-        "highpass", "reconstruct", "heights", "relax", "coarse_fill", "assemble",
+        "highpass", "reconstruct", "heights", "relax", "seam", "coarse_fill", "assemble",
     ];
     assert_eq!(seen, expected);
 }

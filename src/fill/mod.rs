@@ -8,6 +8,7 @@ pub mod params;
 pub mod reconstruct;
 pub mod refine;
 pub mod relief_fill;
+pub mod seam;
 pub mod select;
 pub mod smooth_fill;
 pub mod synthesize;
@@ -47,6 +48,7 @@ pub enum Stage {
     Reconstruct,
     Heights,
     Relax,
+    Seam,
     Assemble,
 }
 
@@ -67,6 +69,7 @@ impl Stage {
             Stage::Reconstruct => "reconstruct",
             Stage::Heights => "heights",
             Stage::Relax => "relax",
+            Stage::Seam => "seam",
             Stage::Assemble => "assemble",
         }
     }

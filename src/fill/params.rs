@@ -233,6 +233,10 @@ pub struct FillParams {
     pub height_match: bool,
     /// Where the seam rows' loop relief comes from (relief mode; [`LoopRelief`]).
     pub loop_relief: LoopRelief,
+    /// Fair rim edges that are sharper than the surface's own edges near the hole (relief
+    /// mode, after the relaxation; [`super::seam`]). Default on: on 50 holes, seams more than
+    /// 3° above the truth's 6 → 2, with pattern, detail and drift unchanged.
+    pub seam_repair: bool,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,
     /// Continuity of the smooth (Liepa) fill with the surface, as CGAL's
@@ -261,6 +265,7 @@ impl Default for FillParams {
             copy_heights: true,
             height_match: true,
             loop_relief: LoopRelief::default(),
+            seam_repair: true,
             debug_intermediates: false,
             fairing_continuity: 1,
         }

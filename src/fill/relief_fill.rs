@@ -12,6 +12,7 @@ use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
+use super::seam::{SeamDomain, repair_seam_kinks};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
 use super::{Stage, StageTime};
@@ -265,6 +266,21 @@ pub fn relief_fill(
     let t = begin(Stage::Relax)?;
     relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
     times.push(StageTime { stage: Stage::Relax.name(), seconds: t.elapsed().as_secs_f64() });
+
+    // Rim edges sharper than the surface's own edges near the hole are faired toward it.
+    if params.seam_repair {
+        let t = begin(Stage::Seam)?;
+        let seam_domain = SeamDomain {
+            faces: &dom.faces,
+            n_region_faces: dom.n_region_faces,
+            topo: &dom.topology,
+            n_region: nr,
+            hole_loop: &dom.hole_loop,
+            ring: &ring,
+        };
+        repair_seam_kinks(&seam_domain, &mut x).map_err(|e| format!("seam repair: {e}"))?;
+        times.push(StageTime { stage: Stage::Seam.name(), seconds: t.elapsed().as_secs_f64() });
+    }
 
     patch.new_positions.copy_from_slice(&x[nr..]);
     patch.stage_times.extend(times);
