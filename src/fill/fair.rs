@@ -53,15 +53,7 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
         return Ok(guarded);
     }
     // Rows of Lc for the vertices whose Laplacian enters the energy.
-    let mut in_energy = vec![false; n];
-    for v in 0..n as u32 {
-        if free[v as usize] {
-            in_energy[v as usize] = true;
-            for u in topo.neighbors(v) {
-                in_energy[u as usize] = true;
-            }
-        }
-    }
+    let in_energy = free_or_adjacent(free, &topo);
     let mean_area = areas.iter().sum::<f64>() / n as f64;
     let mut triplets: Vec<(usize, usize, f64)> = Vec::with_capacity(nfree * 25);
     let mut rhs = vec![Vec3::zeros(); nfree];
@@ -138,15 +130,7 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
         row
     };
     // vertices whose y involves a free vertex
-    let mut near = vec![false; n];
-    for v in 0..n as u32 {
-        if free[v as usize] {
-            near[v as usize] = true;
-            for u in topo.neighbors(v) {
-                near[u as usize] = true;
-            }
-        }
-    }
+    let near = free_or_adjacent(free, &topo);
     let mut acc: Vec<f64> = vec![0.0; n];
     let mut listed = vec![false; n];
     let mut touched: Vec<u32> = Vec::new();
@@ -187,6 +171,19 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
     }
     solve_free(positions, &free_index, nfree, &triplets, &rhs)?;
     Ok(guarded)
+}
+
+/// Marks the free vertices and their neighbours.
+fn free_or_adjacent(free: &[bool], topo: &Topology) -> Vec<bool> {
+    let mut mark = free.to_vec();
+    for v in 0..free.len() as u32 {
+        if free[v as usize] {
+            for u in topo.neighbors(v) {
+                mark[u as usize] = true;
+            }
+        }
+    }
+    mark
 }
 
 /// Each free vertex's index among the free ones (`u32::MAX` for a fixed vertex), and their

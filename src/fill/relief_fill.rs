@@ -1,6 +1,7 @@
 //! The relief completion of one hole (DESIGN §2): given the smooth fill's connectivity, build
 //! the working domain, the coarse surface S, the relief R = frames(S)ᵀ·(δO − δS), synthesize R
-//! into the hole, and reconstruct the hole's positions from δS + frames(S)·R.
+//! into the hole, and reconstruct the hole's positions from δS + frames(S)·R; then the
+//! heights (heights.rs), the tangential relaxation and the seam kink repair (seam.rs).
 
 use std::collections::VecDeque;
 use std::time::Instant;
