@@ -120,7 +120,8 @@ pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3]) -> Result<SeamRepai
     for &l in d.hole_loop {
         for h in d.topo.outgoing(l) {
             let u = d.topo.to(h);
-            if (u as usize) >= nr || d.ring[u as usize] != 0 {
+            // each loop edge once (from its lower end)
+            if (u as usize) >= nr || d.ring[u as usize] != 0 || u < l {
                 continue;
             }
             let Some((angle, f, g)) = dihedral(d, x, h) else { continue };
