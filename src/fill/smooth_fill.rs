@@ -141,12 +141,11 @@ pub fn smooth_fill(
     // Faces around the loop: the loop's own (tangent fairing reads the outer ring), or those of
     // the loop and its first two outer rings (curvature fairing reads two rings, and the
     // second ring's Laplacian needs its whole fan).
-    let outer_rings = if params.continuity == Continuity::Curvature { 2 } else { 0 };
     let mut around: Vec<u32> = loop_vertices.to_vec();
-    {
+    if params.continuity == Continuity::Curvature {
         let mut seen: std::collections::HashSet<u32> = loop_vertices.iter().copied().collect();
         let mut frontier: Vec<u32> = loop_vertices.to_vec();
-        for _ in 0..outer_rings {
+        for _ in 0..2 {
             let mut next: Vec<u32> = frontier.iter().flat_map(|&v| topo.neighbors(v)).filter(|&u| seen.insert(u)).collect();
             next.sort_unstable();
             around.extend_from_slice(&next);

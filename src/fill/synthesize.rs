@@ -190,8 +190,9 @@ const HISTOGRAM_BINS: usize = 16;
 const GLOBAL_CANDIDATES: usize = 24;
 
 /// Fast search matches the hole's first ring exactly, but over at most this many exemplars:
-/// those nearest to the vertex in (u, v) (ties by index). Every public case and test hole has
-/// fewer (3,074 at most), so their output is unchanged; on large holes the exact ring read the
+/// those nearest to the vertex in (u, v) (ties by index). Every public case (3,074 at most)
+/// and benchmark hole of `bench/cut_holes.py` (3,294) has fewer, so their output is unchanged
+/// (the test `large_hole_fast_search_continues_the_domes` has 5,010); on large holes the exact ring read the
 /// whole exemplar table per vertex and grew as domain^1.5 (101k-vertex domain: 3.6 of the
 /// synthesis' 5.5 s, bound by memory bandwidth).
 const EXACT_RING_EXEMPLARS: usize = 4096;
@@ -383,18 +384,8 @@ pub fn synthesize(
         }
         best.1
     };
-    let best_exact = |q: &Query, bin_factor: &[f32; NB]| -> usize {
-        (0..ne)
-            .into_par_iter()
-            .fold(
-                || (f32::INFINITY, usize::MAX),
-                |best, e| better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e)),
-            )
-            .reduce(|| (f32::INFINITY, usize::MAX), better)
-            .1
-    };
-    // The same minimum over a candidate list (`better` is order-independent).
-    let best_exact_among = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
+    // The best of a candidate list by full comparison (`better` is order-independent).
+    let best_exact = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
         cands
             .par_iter()
             .fold(
@@ -404,6 +395,7 @@ pub fn synthesize(
             .reduce(|| (f32::INFINITY, usize::MAX), better)
             .1
     };
+    let all_exemplars: Vec<usize> = (0..ne).collect();
     // The EXACT_RING_EXEMPLARS exemplars nearest to vertex v in (u, v), by (distance, index).
     let mut near_buf: Vec<(f64, usize)> = Vec::new();
     let mut near_exemplars = |v: u32, out: &mut Vec<usize>| {
@@ -468,13 +460,15 @@ pub fn synthesize(
                 }
             }
             let exact = search == Search::Exact || (pass == 0 && is_hole_first_ring[oi]);
-            let e = if exact && (search == Search::Exact || ne <= EXACT_RING_EXEMPLARS) {
-                evaluations += ne as u64;
-                best_exact(&query, &bin_factor)
-            } else if exact {
-                near_exemplars(v, &mut cands);
-                evaluations += cands.len() as u64;
-                best_exact_among(&cands, &query, &bin_factor)
+            let e = if exact {
+                let pool: &[usize] = if search == Search::Exact || ne <= EXACT_RING_EXEMPLARS {
+                    &all_exemplars
+                } else {
+                    near_exemplars(v, &mut cands);
+                    &cands
+                };
+                evaluations += pool.len() as u64;
+                best_exact(pool, &query, &bin_factor)
             } else {
                 cands.clear();
                 for u in input.topo.neighbors(v) {
