@@ -1,6 +1,7 @@
 //! Smooth completion (DESIGN §2.4) on analytic surfaces built here.
 
 use meshmend::fill::params::{HoleSelection, Mode};
+use meshmend::fill::smooth_fill::{Continuity, SmoothFillParams, smooth_fill};
 use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
 use meshmend::mesh::generate::{cut_hole, icosphere, triangular_lattice};
 use meshmend::mesh::holes::boundary_loops;
@@ -245,7 +246,12 @@ fn cancel_during_a_hole_stops_the_smooth_fill() {
 
 /// A lattice bent around the y axis into a cylinder of radius `r` (apex along +z).
 fn cylinder(r: f64) -> Mesh {
-    let mut m = triangular_lattice(40.0, 30.0, 0.75);
+    cylinder_lattice(r, 0.75)
+}
+
+/// [`cylinder`] with lattice edge `edge`.
+fn cylinder_lattice(r: f64, edge: f64) -> Mesh {
+    let mut m = triangular_lattice(40.0, 30.0, edge);
     for p in &mut m.positions {
         let a = (p.x - 20.0) / r;
         *p = Vec3::new(r * a.sin(), p.y - 15.0, r * a.cos());
@@ -302,4 +308,39 @@ fn fairing_continuity_outside_one_and_two_is_rejected() {
         assert_eq!(e.field, "fairing_continuity", "{e}");
     }
     assert_eq!(FillParams::from_json(r#"{"fairing_continuity": 2}"#).expect("accepted").fairing_continuity, 2);
+}
+
+#[test]
+fn tangent_fill_of_a_long_cylinder_loop_keeps_to_the_cylinder() {
+    // A loop of more than 96 edges (the relief layout's dynamic-program limit), so the two
+    // layouts differ in both ways: one dynamic program without initial flips, against
+    // straight splitting chords and planar-Delaunay flips, which cut under the surface.
+    let (r, hole) = (15.0, 10.0);
+    let input = cut_hole(&cylinder_lattice(r, 0.5), Vec3::new(0.0, 0.0, r), hole);
+    let prepared = prepare(input.clone()).expect("valid mesh");
+    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
+    let l = loops.iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
+    assert!(l.boundary_edges > 96, "loop of {} edges", l.boundary_edges);
+    let out = fill(&input, &smooth());
+    check_invariants(&input, &out.mesh, 1);
+    let n = input.positions.len();
+    let rms = cylinder_rms(&out.mesh, n, r);
+    let relief_layout = smooth_fill(
+        &prepared.mesh.positions,
+        &prepared.topology,
+        &l.vertices,
+        &l.half_edges,
+        &SmoothFillParams::relief_patch(Continuity::Tangent),
+        &|| false,
+        &|_| {},
+    )
+    .expect("fill");
+    let rms_relief_layout = (relief_layout.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>()
+        / relief_layout.new_positions.len() as f64)
+        .sqrt();
+    // A flat patch over the hole would sit up to r − √(r² − hole²) = 3.8 under the cylinder.
+    let sag = r - (r * r - hole * hole).sqrt();
+    // Measured: 0.045 against the relief layout's 0.100.
+    assert!(rms < 0.6 * rms_relief_layout, "RMS off the cylinder {rms:.4}, relief layout {rms_relief_layout:.4}");
+    assert!(rms < 0.015 * sag, "RMS off the cylinder {rms:.4} against a flat patch's sag {sag:.3}");
 }

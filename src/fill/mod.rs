@@ -208,9 +208,10 @@ fn fill(
 
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
-    let smooth_params = SmoothFillParams {
-        continuity: if params.fairing_continuity == 2 { Continuity::Curvature } else { Continuity::Tangent },
-        ..SmoothFillParams::default()
+    let continuity = if params.fairing_continuity == 2 { Continuity::Curvature } else { Continuity::Tangent };
+    let smooth_params = match params.mode {
+        params::Mode::Relief => SmoothFillParams::relief_patch(continuity),
+        params::Mode::Smooth => SmoothFillParams { continuity, ..SmoothFillParams::default() },
     };
     type HoleResult = (HolePatch, Option<relief_fill::ReliefInfo>, Option<relief_fill::ReliefDebug>);
     let patches: Vec<Result<HoleResult, FillError>> = selected

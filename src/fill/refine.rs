@@ -21,11 +21,20 @@ pub struct RefineParams {
     pub max_rounds: usize,
     /// Upper bound on the number of vertices of the patch (default 4 million).
     pub max_vertices: usize,
+    /// Flip the input triangulation to Delaunay before refining (default false). Off, only the
+    /// edges around each split are relaxed (Liepa; CGAL's refine does the same): on a curved
+    /// hole the minimal-dihedral triangulation runs its long edges along the surface (a
+    /// cylinder's generators), and planar-Delaunay flips replace them by edges across it that
+    /// cut under the surface; the fairing's cotangent weights are taken on this patch, so the
+    /// faired fill sinks with it. On, every edge of the result is locally Delaunay, which the
+    /// relief mode wants: its patch is the mesh the relief is synthesized and reconstructed
+    /// on, with cotangent weights that stay positive on a Delaunay mesh.
+    pub delaunay_input: bool,
 }
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { density: std::f64::consts::SQRT_2, max_rounds: 64, max_vertices: 4_000_000 }
+        RefineParams { density: std::f64::consts::SQRT_2, max_rounds: 64, max_vertices: 4_000_000, delaunay_input: false }
     }
 }
 
@@ -51,7 +60,7 @@ pub enum RefineError {
 /// round and every 4,096 triangles).
 pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn() -> bool) -> Result<usize, RefineError> {
     let mut opp = build_opposites(&patch.triangles).map_err(RefineError::Patch)?;
-    let mut stack: Vec<u32> = (0..opp.len() as u32).collect();
+    let mut stack: Vec<u32> = if params.delaunay_input { (0..opp.len() as u32).collect() } else { Vec::new() };
     flip_until_delaunay(patch, &mut opp, &mut stack);
     let mut rounds = 0;
     while rounds < params.max_rounds {

@@ -14,13 +14,13 @@ use crate::mesh::Vec3;
 /// Tuning of the triangulation.
 #[derive(Clone, Debug)]
 pub struct TriangulateParams {
-    /// Largest loop solved by the cubic dynamic program directly (default 96).
+    /// Largest loop solved by the cubic dynamic program directly (default 256).
     pub max_dp_vertices: usize,
 }
 
 impl Default for TriangulateParams {
     fn default() -> Self {
-        TriangulateParams { max_dp_vertices: 96 }
+        TriangulateParams { max_dp_vertices: 256 }
     }
 }
 
