@@ -26,9 +26,8 @@ pub struct RefineParams {
     /// hole the minimal-dihedral triangulation runs its long edges along the surface (a
     /// cylinder's generators), and planar-Delaunay flips replace them by edges across it that
     /// cut under the surface; the fairing's cotangent weights are taken on this patch, so the
-    /// faired fill sinks with it. On, every edge of the result is locally Delaunay, which the
-    /// relief mode wants: its patch is the mesh the relief is synthesized and reconstructed
-    /// on, with cotangent weights that stay positive on a Delaunay mesh.
+    /// faired fill sinks with it. On, the whole input is flipped to locally Delaunay first
+    /// (the relief mode's layout, see `SmoothFillParams::relief_patch`).
     pub delaunay_input: bool,
 }
 
