@@ -2,6 +2,7 @@
 
 use meshmend::fill::params::{HoleSelection, Mode};
 use meshmend::fill::smooth_fill::{Continuity, SmoothFillParams, smooth_fill};
+use meshmend::fill::triangulate::TriangulateParams;
 use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
 use meshmend::mesh::generate::{cut_hole, icosphere, triangular_lattice};
 use meshmend::mesh::holes::boundary_loops;
@@ -343,4 +344,31 @@ fn tangent_fill_of_a_long_cylinder_loop_keeps_to_the_cylinder() {
     // Measured: 0.045 against the relief layout's 0.100.
     assert!(rms < 0.6 * rms_relief_layout, "RMS off the cylinder {rms:.4}, relief layout {rms_relief_layout:.4}");
     assert!(rms < 0.015 * sag, "RMS off the cylinder {rms:.4} against a flat patch's sag {sag:.3}");
+}
+
+#[test]
+fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
+    // A loop of more than 256 edges is split by chords before the dynamic program; a straight
+    // chord across the cylinder cuts under it, the curved one follows it.
+    let (r, hole) = (15.0, 12.0);
+    let input = cut_hole(&cylinder_lattice(r, 0.25), Vec3::new(0.0, 0.0, r), hole);
+    let prepared = prepare(input.clone()).expect("valid mesh");
+    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
+    let l = loops.iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
+    assert!(l.boundary_edges > 256, "loop of {} edges", l.boundary_edges);
+    let rms_with = |curved_chords: bool| {
+        let params = SmoothFillParams {
+            triangulate: TriangulateParams { curved_chords, ..TriangulateParams::default() },
+            ..SmoothFillParams::default()
+        };
+        let patch = smooth_fill(&prepared.mesh.positions, &prepared.topology, &l.vertices, &l.half_edges, &params, &|| false, &|_| {})
+            .expect("fill");
+        assert!(patch.warnings.iter().any(|w| w.contains("split by")), "the loop is split: {:?}", patch.warnings);
+        (patch.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / patch.new_positions.len() as f64).sqrt()
+    };
+    let (curved, straight) = (rms_with(true), rms_with(false));
+    // Measured: 0.127 against 0.208. A flat patch would sit up to r − √(r² − hole²) = 6 under.
+    let sag = r - (r * r - hole * hole).sqrt();
+    assert!(curved < 0.75 * straight, "RMS off the cylinder: curved chords {curved:.4}, straight {straight:.4}");
+    assert!(curved < 0.03 * sag, "RMS off the cylinder {curved:.4} against a flat patch's sag {sag:.2}");
 }

@@ -20,7 +20,7 @@ pub struct SmoothFillParams {
 
 impl SmoothFillParams {
     /// The patch layout the relief mode builds on (its triangles become the relief fill's):
-    /// loops longer than 96 vertices split by chords, and the triangulation flipped to
+    /// loops longer than 96 vertices split by straight chords, and the triangulation flipped to
     /// Delaunay before refinement (see [`RefineParams::delaunay_input`]). The smooth mode's
     /// defaults (one dynamic program up to 256 vertices, no initial flips) bring a cylinder
     /// hole's fill closer to the cylinder, but on the relief mode's patch they moved the
@@ -28,7 +28,7 @@ impl SmoothFillParams {
     /// gain, so the relief mode keeps the layout it was measured with.
     pub fn relief_patch(continuity: Continuity) -> Self {
         SmoothFillParams {
-            triangulate: TriangulateParams { max_dp_vertices: 96 },
+            triangulate: TriangulateParams { max_dp_vertices: 96, curved_chords: false },
             refine: RefineParams { delaunay_input: true, ..RefineParams::default() },
             continuity,
         }

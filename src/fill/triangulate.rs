@@ -16,12 +16,31 @@ use crate::mesh::Vec3;
 pub struct TriangulateParams {
     /// Largest loop solved by the cubic dynamic program directly (default 256).
     pub max_dp_vertices: usize,
+    /// Place the points inserted on a splitting chord between two loop vertices on the cubic
+    /// Hermite curve whose end tangents lie in the surface's tangent planes (default true),
+    /// instead of on the straight segment. A straight chord across a curved hole cuts under
+    /// the surface, and the patch's cotangent weights, which the fairing takes from it, carry
+    /// that into the fill (see `RefineParams::delaunay_input`). On a plane the curve is the
+    /// segment.
+    pub curved_chords: bool,
 }
 
 impl Default for TriangulateParams {
     fn default() -> Self {
-        TriangulateParams { max_dp_vertices: 256 }
+        TriangulateParams { max_dp_vertices: 256, curved_chords: true }
     }
+}
+
+/// The point at `t ∈ [0, 1]` of the cubic Hermite curve from `pa` to `pb` whose end tangents
+/// are the chord projected into the tangent planes of the unit normals `na` and `nb`. For a
+/// chord of a circle (normals along the radii) its midpoint rises by `R·sin²α·cos α`, α the
+/// half-angle, against the arc's `R·(1 − cos α)`: equal to second order.
+fn hermite_chord_point(pa: Vec3, pb: Vec3, na: Vec3, nb: Vec3, t: f64) -> Vec3 {
+    let d = pb - pa;
+    let ta = d - na * d.dot(&na);
+    let tb = d - nb * d.dot(&nb);
+    let (t2, t3) = (t * t, t * t * t);
+    pa * (2.0 * t3 - 3.0 * t2 + 1.0) + ta * (t3 - 2.0 * t2 + t) + pb * (-2.0 * t3 + 3.0 * t2) + tb * (t3 - t2)
 }
 
 /// A triangulated hole. Vertex indices `< n` are the loop's (in loop order), indices `≥ n`
@@ -80,10 +99,18 @@ pub fn triangulate_hole(
         };
         out.splits += 1;
         let (pa, pb) = (all[ids[a] as usize], all[ids[b] as usize]);
+        // Inserted points have no normal: a chord from or to one stays straight.
+        let normals_ab = match (vertex_normals.get(ids[a] as usize), vertex_normals.get(ids[b] as usize)) {
+            (Some(&na), Some(&nb)) if params.curved_chords && na.norm() > 0.0 && nb.norm() > 0.0 => Some((na, nb)),
+            _ => None,
+        };
         let path: Vec<u32> = (1..=inserted)
             .map(|s| {
                 let t = s as f64 / (inserted + 1) as f64;
-                all.push(pa + (pb - pa) * t);
+                all.push(match normals_ab {
+                    Some((na, nb)) => hermite_chord_point(pa, pb, na, nb, t),
+                    None => pa + (pb - pa) * t,
+                });
                 (all.len() - 1) as u32
             })
             .collect();
