@@ -311,34 +311,36 @@ fn fairing_continuity_outside_one_and_two_is_rejected() {
     assert_eq!(FillParams::from_json(r#"{"fairing_continuity": 2}"#).expect("accepted").fairing_continuity, 2);
 }
 
+/// A hole of radius `hole` at the apex of the cylinder of radius `r` (lattice edge `edge`):
+/// the input, and a function filling its loop with `smooth_fill` under given parameters that
+/// returns the fill's RMS distance from the cylinder and its warnings. Asserts that the loop
+/// has more than `min_edges` edges.
+fn cylinder_hole(r: f64, edge: f64, hole: f64, min_edges: usize) -> (Mesh, impl Fn(&SmoothFillParams) -> (f64, Vec<String>)) {
+    let input = cut_hole(&cylinder_lattice(r, edge), Vec3::new(0.0, 0.0, r), hole);
+    let prepared = prepare(input.clone()).expect("valid mesh");
+    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
+    let l = loops.into_iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
+    assert!(l.boundary_edges > min_edges, "loop of {} edges", l.boundary_edges);
+    let fill_loop = move |params: &SmoothFillParams| {
+        let patch = smooth_fill(&prepared.mesh.positions, &prepared.topology, &l.vertices, &l.half_edges, params, &|| false, &|_| {})
+            .expect("fill");
+        let rms = (patch.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / patch.new_positions.len() as f64).sqrt();
+        (rms, patch.warnings)
+    };
+    (input, fill_loop)
+}
+
 #[test]
 fn tangent_fill_of_a_long_cylinder_loop_keeps_to_the_cylinder() {
     // A loop of more than 96 edges (the relief layout's dynamic-program limit), so the two
     // layouts differ in both ways: one dynamic program without initial flips, against
     // straight splitting chords and planar-Delaunay flips, which cut under the surface.
     let (r, hole) = (15.0, 10.0);
-    let input = cut_hole(&cylinder_lattice(r, 0.5), Vec3::new(0.0, 0.0, r), hole);
-    let prepared = prepare(input.clone()).expect("valid mesh");
-    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
-    let l = loops.iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
-    assert!(l.boundary_edges > 96, "loop of {} edges", l.boundary_edges);
+    let (input, fill_loop) = cylinder_hole(r, 0.5, hole, 96);
     let out = fill(&input, &smooth());
     check_invariants(&input, &out.mesh, 1);
-    let n = input.positions.len();
-    let rms = cylinder_rms(&out.mesh, n, r);
-    let relief_layout = smooth_fill(
-        &prepared.mesh.positions,
-        &prepared.topology,
-        &l.vertices,
-        &l.half_edges,
-        &SmoothFillParams::relief_patch(Continuity::Tangent),
-        &|| false,
-        &|_| {},
-    )
-    .expect("fill");
-    let rms_relief_layout = (relief_layout.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>()
-        / relief_layout.new_positions.len() as f64)
-        .sqrt();
+    let rms = cylinder_rms(&out.mesh, input.positions.len(), r);
+    let (rms_relief_layout, _) = fill_loop(&SmoothFillParams::relief_patch(Continuity::Tangent));
     // A flat patch over the hole would sit up to r − √(r² − hole²) = 3.8 under the cylinder.
     let sag = r - (r * r - hole * hole).sqrt();
     // Measured: 0.045 against the relief layout's 0.100.
@@ -351,20 +353,15 @@ fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
     // A loop of more than 256 edges is split by chords before the dynamic program; a straight
     // chord across the cylinder cuts under it, the curved one follows it.
     let (r, hole) = (15.0, 12.0);
-    let input = cut_hole(&cylinder_lattice(r, 0.25), Vec3::new(0.0, 0.0, r), hole);
-    let prepared = prepare(input.clone()).expect("valid mesh");
-    let loops = boundary_loops(&prepared.mesh, &prepared.topology);
-    let l = loops.iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
-    assert!(l.boundary_edges > 256, "loop of {} edges", l.boundary_edges);
+    let (_, fill_loop) = cylinder_hole(r, 0.25, hole, 256);
     let rms_with = |curved_chords: bool| {
         let params = SmoothFillParams {
             triangulate: TriangulateParams { curved_chords, ..TriangulateParams::default() },
             ..SmoothFillParams::default()
         };
-        let patch = smooth_fill(&prepared.mesh.positions, &prepared.topology, &l.vertices, &l.half_edges, &params, &|| false, &|_| {})
-            .expect("fill");
-        assert!(patch.warnings.iter().any(|w| w.contains("split by")), "the loop is split: {:?}", patch.warnings);
-        (patch.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / patch.new_positions.len() as f64).sqrt()
+        let (rms, warnings) = fill_loop(&params);
+        assert!(warnings.iter().any(|w| w.contains("split by")), "the loop is split: {warnings:?}");
+        rms
     };
     let (curved, straight) = (rms_with(true), rms_with(false));
     // Measured: 0.127 against 0.208. A flat patch would sit up to r − √(r² − hole²) = 6 under.
