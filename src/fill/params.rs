@@ -243,9 +243,9 @@ pub struct FillParams {
     /// `fairing_continuity`: `1` (default, DESIGN §2.4) fairs with Δ²x = 0, the loop and its
     /// outer ring fixed (tangent continuity); `2` with Δ³x = 0 over two outer rings (curvature
     /// continuity). `2` follows a smooth curved base much more closely (public cases,
-    /// dist_rms: bunny scan 0.94 → 0.31, cylinder 0.96 → 0.62) but carries a textured rim's
-    /// curvature into the hole: on 36 patterned holes the mean dist_rms rises 0.47 → 0.83, on
-    /// 15 scan holes it is unchanged (0.665 → 0.668, better on 8). Used by `mode: smooth` and
+    /// dist_rms: bunny scan 0.94 → 0.33, cylinder 0.88 → 0.61) but carries a textured rim's
+    /// curvature into the hole: on 35 patterned holes the mean dist_rms rises 0.475 → 0.825, on
+    /// 15 scan holes it is unchanged (0.656 → 0.653, better on 8). Used by `mode: smooth` and
     /// by the relief mode's initial fill; the relief mode's coarse surface stays
     /// tangent-continuous. README, Decisions.
     pub fairing_continuity: u8,

@@ -33,8 +33,8 @@ impl Default for TriangulateParams {
 
 /// The point at `t ∈ [0, 1]` of the cubic Hermite curve from `pa` to `pb` whose end tangents
 /// are the chord projected into the tangent planes of the unit normals `na` and `nb`. For a
-/// chord of a circle (normals along the radii) its midpoint rises by `R·sin²α·cos α`, α the
-/// half-angle, against the arc's `R·(1 − cos α)`: equal to second order.
+/// chord of a circle (normals along the radii) its midpoint rises by `½·R·sin²α·cos α`, α the
+/// half-angle, against the arc's `R·(1 − cos α)`: both `R·α²/2` to second order.
 fn hermite_chord_point(pa: Vec3, pb: Vec3, na: Vec3, nb: Vec3, t: f64) -> Vec3 {
     let d = pb - pa;
     let ta = d - na * d.dot(&na);
@@ -319,6 +319,25 @@ mod tests {
         let a = edges(&tris[0]);
         let b = edges(&tris[1]);
         *a.iter().find(|e| b.contains(e)).expect("two triangles share the diagonal")
+    }
+
+    #[test]
+    fn hermite_chord_is_straight_on_a_plane_and_follows_a_circle() {
+        let (pa, pb, up) = (Vec3::new(0.0, 0.0, 0.0), Vec3::new(3.0, 1.0, 0.0), Vec3::z());
+        for t in [0.0, 0.25, 0.5, 1.0] {
+            assert!((hermite_chord_point(pa, pb, up, up, t) - (pa + (pb - pa) * t)).norm() < 1e-12);
+        }
+        // a chord of half-angle α on a circle of radius r around the origin, normals radial
+        let (r, alpha) = (10.0f64, 0.3f64);
+        let pa = Vec3::new(-r * alpha.sin(), 0.0, r * alpha.cos());
+        let pb = Vec3::new(r * alpha.sin(), 0.0, r * alpha.cos());
+        let mid = hermite_chord_point(pa, pb, pa / r, pb / r, 0.5);
+        let lift = mid.z - r * alpha.cos();
+        assert!((lift - 0.5 * r * alpha.sin().powi(2) * alpha.cos()).abs() < 1e-12, "lift {lift}");
+        // within 7 % of the arc's sagitta (0.447) at α = 0.3, where the straight chord has 0
+        let sagitta = r * (1.0 - alpha.cos());
+        assert!((lift - sagitta).abs() < 0.1 * sagitta, "lift {lift} vs sagitta {sagitta}");
+        assert!((hermite_chord_point(pa, pb, pa / r, pb / r, 1.0) - pb).norm() < 1e-12);
     }
 
     #[test]
