@@ -4,6 +4,7 @@
     python3 bench/cut_holes.py OUT_DIR          (then: bench/cases.py --set OUT_DIR)
     python3 bench/cut_holes.py --scans OUT_DIR  (four holes around each scan's public hole)
     python3 bench/cut_holes.py --four OUT_DIR   (four holes per patterned case instead of two)
+    python3 bench/cut_holes.py --small OUT_DIR  (two holes per patterned case at 0.6x the radius)
 
 For each patterned synthetic case, cuts two new disk holes of the case's radius from its
 complete truth, centred 0.7 and 0.6 radii away from the public hole along the surface's local
@@ -11,7 +12,9 @@ axes: faces with a vertex inside the disk are removed and unused vertices droppe
 vertices keep the truth's order, as in the public cases). Each new case has input.ply, a link
 to the truth, and the case's meta.json with the new hole. With --scans, the scans instead get
 four new holes each, centred 1.2 radii from the public hole in four directions: one hole per
-scan makes the scans' drift (relief vs smooth) a coin toss.
+scan makes the scans' drift (relief vs smooth) a coin toss. With --small, the two holes have
+0.6x the public radius (loops of 55-90 edges, about the scans' dragon hole): small holes
+against the signature window.
 """
 import sys, json, os
 import numpy as np
@@ -19,7 +22,8 @@ here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 import meshlib  # noqa: E402
 src = os.path.join(here, '..', '..', 'shared', 'data', 'cases')
-args = [a for a in sys.argv[1:] if a not in ('--scans', '--four')]
+args = [a for a in sys.argv[1:] if a not in ('--scans', '--four', '--small')]
+scale = 0.6 if '--small' in sys.argv[1:] else 1.0
 scans = '--scans' in sys.argv[1:]
 dst = args[0] if args else sys.exit(__doc__)
 cases=['cylinder-ridges','plane-bricks-2holes','plane-bumps-square','plane-noise-band','plane-random-domes','plane-voronoi-cells','sphere-hex-domes']
@@ -32,11 +36,11 @@ if scans:
 for c in cases:
     meta=json.load(open(f'{src}/{c}/meta.json'))
     V,F=meshlib.read_mesh(f'{src}/{c}/truth.ply')[:2]; V=np.asarray(V,float); F=np.asarray(F,int)
-    h=meta['holes'][0]; c0=np.array(h['center']); r=h['radius']
+    h=meta['holes'][0]; c0=np.array(h['center']); r0=h['radius']; r=r0*scale
     near=np.linalg.norm(V-c0,axis=1)<2*r
     P=V[near]-V[near].mean(0); _,_,vt=np.linalg.svd(P,full_matrices=False)
     for k,(a,b) in enumerate(offsets):
-        target=c0+r*(a*vt[0]+b*vt[1])
+        target=c0+r0*(a*vt[0]+b*vt[1])
         ci=int(np.argmin(np.linalg.norm(V-target,axis=1))); cc=V[ci]
         d=np.linalg.norm(V-cc,axis=1)
         rm=np.any(d[F]<r,axis=1)
