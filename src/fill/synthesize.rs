@@ -228,10 +228,12 @@ pub fn synthesize(
         let last = out.last().map_or(0, |x| x.0);
         out.resize(start + k, (last, 0.0));
     };
-    // k nearest vertices of a (u, v) point: a uniform grid over the unit square (about two
-    // vertices per cell); the 3×3 block of cells around the point is exact whenever the k-th
-    // distance is within the block's inradius, else the tree answers. Same neighbours as the
-    // tree (ties broken by vertex index), several times cheaper for the n² samples per vertex.
+    // k nearest vertices of a (u, v) point: a uniform grid over the unit square (about one
+    // vertex per cell); the 3×3 block of cells around the point, else the 5×5 block, is exact
+    // whenever the k-th distance is within the block's inradius, else the tree answers. Same
+    // neighbours as the tree (ties broken by vertex index), several times cheaper for the n²
+    // samples per vertex. (Two vertices per cell and the 3×3 block alone: the cylinder's
+    // synthesis 152 → 137 ms, the whole relief fill 5 % slower.)
     let grid = UvGrid::new(input.uv);
     let knn = |p: Vector2<f64>, out: &mut Vec<(u32, f32)>| {
         let mut best = [(f64::INFINITY, u32::MAX); UvGrid::MAX_K];
@@ -574,7 +576,7 @@ struct UvGrid {
 
 impl UvGrid {
     fn new(uv: &[[f64; 2]]) -> UvGrid {
-        let n = ((uv.len() as f64 / 2.0).sqrt().ceil() as usize).clamp(1, 4096);
+        let n = ((uv.len() as f64).sqrt().ceil() as usize).clamp(1, 4096);
         let h = 1.0 / n as f64;
         let cell = |p: &[f64; 2]| {
             let (i, j) = ((p[0] / h).floor().clamp(0.0, (n - 1) as f64) as usize, (p[1] / h).floor().clamp(0.0, (n - 1) as f64) as usize);
@@ -603,18 +605,23 @@ impl UvGrid {
     const MAX_K: usize = 8;
 
     /// Writes the k nearest points by (squared distance, index) into `best[..k]`; false when
-    /// the 3×3 block cannot prove them (too few points in it, or the k-th farther than the
-    /// block's inradius).
+    /// neither the 3×3 nor the 5×5 block of cells around the point can prove them (too few
+    /// points in it, or the k-th farther than the block's inradius).
     fn nearest(&self, p: [f64; 2], k: usize, best: &mut [(f64, u32); UvGrid::MAX_K]) -> bool {
+        self.nearest_in_block(p, k, 1, best) || self.nearest_in_block(p, k, 2, best)
+    }
+
+    /// [`UvGrid::nearest`] over the (2r + 1)² cells around the point's cell.
+    fn nearest_in_block(&self, p: [f64; 2], k: usize, r: i64, best: &mut [(f64, u32); UvGrid::MAX_K]) -> bool {
         if k == 0 || k > UvGrid::MAX_K {
             return false;
         }
         let n = self.n as i64;
         let (ci, cj) = ((p[0] / self.h).floor() as i64, (p[1] / self.h).floor() as i64);
         *best = [(f64::INFINITY, u32::MAX); UvGrid::MAX_K];
-        for j in (cj - 1).max(0)..=(cj + 1).min(n - 1) {
-            // the block's three cells of a row are contiguous in the cell order
-            let (i0, i1) = ((ci - 1).max(0), (ci + 1).min(n - 1));
+        for j in (cj - r).max(0)..=(cj + r).min(n - 1) {
+            // the block's cells of a row are contiguous in the cell order
+            let (i0, i1) = ((ci - r).max(0), (ci + r).min(n - 1));
             if i0 > i1 {
                 continue;
             }
@@ -637,16 +644,16 @@ impl UvGrid {
         }
         // distance from p to the block's boundary (sides at the square's edge hold no points
         // beyond, so they do not bound)
-        let x0 = (ci - 1) as f64 * self.h;
-        let x1 = (ci + 2) as f64 * self.h;
-        let y0 = (cj - 1) as f64 * self.h;
-        let y1 = (cj + 2) as f64 * self.h;
-        let mut r = f64::INFINITY;
-        if ci - 1 > 0 { r = r.min(p[0] - x0); }
-        if ci + 1 < n - 1 { r = r.min(x1 - p[0]); }
-        if cj - 1 > 0 { r = r.min(p[1] - y0); }
-        if cj + 1 < n - 1 { r = r.min(y1 - p[1]); }
-        best[k - 1].0 <= r * r
+        let x0 = (ci - r) as f64 * self.h;
+        let x1 = (ci + r + 1) as f64 * self.h;
+        let y0 = (cj - r) as f64 * self.h;
+        let y1 = (cj + r + 1) as f64 * self.h;
+        let mut rad = f64::INFINITY;
+        if ci - r > 0 { rad = rad.min(p[0] - x0); }
+        if ci + r < n - 1 { rad = rad.min(x1 - p[0]); }
+        if cj - r > 0 { rad = rad.min(p[1] - y0); }
+        if cj + r < n - 1 { rad = rad.min(y1 - p[1]); }
+        best[k - 1].0 <= rad * rad
     }
 }
 
@@ -693,7 +700,7 @@ mod tests {
         uv.push(uv[10]);
         uv.push([0.0, 1.0]);
         let grid = UvGrid::new(&uv);
-        let mut answered = 0;
+        let (mut answered, mut wider) = (0, 0);
         for q in 0..2000 {
             let p = if q % 10 == 0 { uv[q % uv.len()] } else { [rnd(), rnd()] };
             for k in [1, 3, 5] {
@@ -707,9 +714,14 @@ mod tests {
                 if grid.nearest(p, k, &mut g) {
                     answered += 1;
                     assert_eq!(g[..k].to_vec(), brute[..k].to_vec(), "query {p:?}, k = {k}");
+                    if !grid.nearest_in_block(p, k, 1, &mut g) {
+                        wider += 1;
+                    }
                 }
             }
         }
         assert!(answered > 5000, "the grid answered only {answered} of 6000 queries");
+        // the 5×5 block is tested too: it answered some of the queries the 3×3 could not
+        assert!(wider > 0, "no query needed the 5×5 block");
     }
 }
