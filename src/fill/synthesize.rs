@@ -232,8 +232,8 @@ pub fn synthesize(
     // vertex per cell); the 3×3 block of cells around the point, else the 5×5 block, is exact
     // whenever the k-th distance is within the block's inradius, else the tree answers. Same
     // neighbours as the tree (ties broken by vertex index), several times cheaper for the n²
-    // samples per vertex. (Two vertices per cell and the 3×3 block alone: the cylinder's
-    // synthesis 152 → 137 ms, the whole relief fill 5 % slower.)
+    // samples per vertex. (The former two vertices per cell with the 3×3 block alone took
+    // 152 ms of the cylinder's synthesis against 137, the whole relief fill about 5 % more.)
     let grid = UvGrid::new(input.uv);
     let knn = |p: Vector2<f64>, out: &mut Vec<(u32, f32)>| {
         let mut best = [(f64::INFINITY, u32::MAX); UvGrid::MAX_K];
