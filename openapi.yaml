@@ -929,7 +929,7 @@ components:
         seam_repair:
           type: boolean
           default: true
-          description: Relief mode - after the relaxation, fair the hole-rim edges whose dihedral angle exceeds the 95th percentile of the surface's own edges within three rings of the hole.
+          description: Relief mode - after the relaxation, match the hole's rim to the surface's own edges within three rings of the hole (the 95th percentile of their dihedral angles) - a rim smoother than them takes back part of the first fill ring's copied heights, rim edges sharper than them are faired.
         loop_relief:
           type: string
           description: Relief mode - the hole boundary's relief (the seam's target) is the mean of its neighbours' (`neighbours`) or synthesized like a hole vertex (`synthesized`; continues patterns better, costs scans some shape).

@@ -46,8 +46,10 @@ pub struct HeightFrame<'a> {
 /// height above S of its source `sources[v]` (a region vertex; `u32::MAX` or a fill vertex:
 /// left alone), `(o − s)·n` there: by `β·(Δh_v − mean Δh)`, `β = min(1, ring / ramp_rings)`
 /// with `ring` the vertex's ring, the changes `Δh` first smoothed
-/// over the fill by [`COPY_SMOOTHING_STEPS`] halving steps. Returns the RMS height change.
-pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> f64 {
+/// over the fill by [`COPY_SMOOTHING_STEPS`] halving steps. Returns the RMS height change and,
+/// per domain vertex, the part of its change that the ramp withheld, `(1 − β)·(Δh_v − mean Δh)`
+/// along the normal (zero in the region; what seam.rs's `sharpen_rim` may add back).
+pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> (f64, Vec<Vec3>) {
     let HeightFrame { s, o, normals, topo, n_region, ring, ramp_rings } = *frame;
     let nd = x.len();
     let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
@@ -75,19 +77,22 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
         }
     }
     let (sum, count) = dh.iter().flatten().fold((0.0, 0usize), |(a, c), d| (a + d, c + 1));
+    let mut withheld = vec![Vec3::zeros(); nd];
     if count == 0 {
-        return 0.0;
+        return (0.0, withheld);
     }
     let mean = sum / count as f64;
     let mut change2 = 0.0;
     for (i, d) in dh.iter().enumerate() {
         let Some(d) = d else { continue };
         let v = n_region + i;
-        let step = ramp(ring[v], ramp_rings) * (d - mean);
+        let beta = ramp(ring[v], ramp_rings);
+        let step = beta * (d - mean);
         x[v] += normals[v] * step;
+        withheld[v] = normals[v] * ((1.0 - beta) * (d - mean));
         change2 += step * step;
     }
-    (change2 / count as f64).sqrt()
+    ((change2 / count as f64).sqrt(), withheld)
 }
 
 /// `min(1, ring / ramp_rings)` (1 without a ramp).
@@ -216,8 +221,21 @@ mod tests {
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
         let normals = vec![Vec3::z(); n];
         let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
-        let rms = copy_source_heights(&frame, &mut x, &sources);
+        let x0 = x.clone();
+        let (rms, withheld) = copy_source_heights(&frame, &mut x, &sources);
         assert!(rms > 0.3, "heights changed: {rms}");
+        assert!(withheld.iter().all(|w| *w == Vec3::zeros()), "no ramp, nothing withheld");
+        // with a ramp over 4 rings, what the ramp applies and what it withholds add up to the
+        // full change, and the withheld share is (1 − ring/4) of it
+        let mut ramped = x0.clone();
+        let (_, withheld) = copy_source_heights(&HeightFrame { ramp_rings: 4, ..frame }, &mut ramped, &sources);
+        for v in n_region..n {
+            let full = x[v] - x0[v];
+            assert!((ramped[v] - x0[v] + withheld[v] - full).norm() < 1e-12, "vertex {v}: applied + withheld = full");
+            let share = 1.0 - (ring[v].min(4) as f64) / 4.0;
+            assert!((withheld[v] - full * share).norm() < 1e-12, "vertex {v} (ring {}): withheld share {share}", ring[v]);
+        }
+        assert!((0..n_region).all(|v| withheld[v] == Vec3::zeros()), "nothing withheld in the region");
         // without a ramp: the fill's heights follow its sources' (smoothed over the ring), and
         // their mean stays where it was
         let hf: Vec<f64> = (n_region..n).map(|v| x[v].z).collect();

@@ -233,9 +233,12 @@ pub struct FillParams {
     pub height_match: bool,
     /// Where the seam rows' loop relief comes from (relief mode; [`LoopRelief`]).
     pub loop_relief: LoopRelief,
-    /// Fair rim edges that are sharper than the surface's own edges near the hole (relief
-    /// mode, after the relaxation; [`super::seam`]). Default on: on 50 holes, seams more than
-    /// 3° above the truth's 6 → 2, with pattern, detail and drift unchanged.
+    /// Make the hole's rim look like the surface's own edges near the hole (relief mode, after
+    /// the relaxation; [`super::seam`]): a rim smoother than them takes back part of its first
+    /// ring's copied heights, rim edges sharper than them are faired. Default on: on 50 holes,
+    /// seams more than 3° above the truth's 6 → 2 (the fairing); on 65, seams more than 3°
+    /// below it 16 → 9 and above it 6 → 7 (the sharpening); pattern, detail and drift
+    /// unchanged.
     pub seam_repair: bool,
     /// Keep the intermediate meshes (coarse S with its fill, relief per vertex) for inspection.
     pub debug_intermediates: bool,

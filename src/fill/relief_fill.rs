@@ -13,7 +13,7 @@ use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
-use super::seam::{SeamDomain, repair_seam_kinks};
+use super::seam::{SeamDomain, repair_seam_kinks, sharpen_rim};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
 use super::{Stage, StageTime};
@@ -243,6 +243,7 @@ pub fn relief_fill(
     // The integrated relief is blurred, lower than the surroundings' and may spike: give the
     // hole vertices their sources' heights, then match the heights' distribution to the
     // exemplars' (heights.rs); both centred and ramped in over one window.
+    let mut withheld = Vec::new();
     if params.copy_heights || params.height_match {
         let t = begin(Stage::Heights)?;
         let frame = HeightFrame {
@@ -255,7 +256,7 @@ pub fn relief_fill(
             ramp_rings: params.signature.size - 1,
         };
         if params.copy_heights {
-            copy_source_heights(&frame, &mut x, &synth.sources);
+            withheld = copy_source_heights(&frame, &mut x, &synth.sources).1;
         }
         if params.height_match {
             let exemplar: Vec<bool> = state.iter().map(|&st| st == ReliefState::Known).collect();
@@ -268,7 +269,8 @@ pub fn relief_fill(
     relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
     times.push(StageTime { stage: Stage::Relax.name(), seconds: t.elapsed().as_secs_f64() });
 
-    // Rim edges sharper than the surface's own edges near the hole are faired toward it.
+    // A rim smoother than the surface's own edges near the hole takes back part of its first
+    // ring's copied heights; rim edges sharper than them are faired toward it.
     if params.seam_repair {
         let t = begin(Stage::Seam)?;
         let seam_domain = SeamDomain {
@@ -279,6 +281,9 @@ pub fn relief_fill(
             hole_loop: &dom.hole_loop,
             ring: &ring,
         };
+        if !withheld.is_empty() {
+            sharpen_rim(&seam_domain, &mut x, &withheld);
+        }
         repair_seam_kinks(&seam_domain, &mut x).map_err(|e| format!("seam repair: {e}"))?;
         times.push(StageTime { stage: Stage::Seam.name(), seconds: t.elapsed().as_secs_f64() });
     }
