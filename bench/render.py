@@ -18,17 +18,25 @@ c = np.array(h["center"])
 rad = h["radius"] * 1.8
 paths = [os.path.join(case, "truth.ply")] + meshes
 fig, axes = plt.subplots(1, len(paths), figsize=(5 * len(paths), 5))
+frame = None
 for ax, p in zip(np.atleast_1d(axes), paths):
     V, F = meshlib.read_mesh(p)[:2]
     V = np.asarray(V, float); F = np.asarray(F, int)
-    # local frame: normal = mean face normal near the hole
     d = np.linalg.norm(V - c, axis=1)
     near = d < rad
-    P = V[near] - c
-    u, s, vt = np.linalg.svd(P - P.mean(0), full_matrices=False)
-    e1, e2, n = vt[0], vt[1], vt[2]
+    if frame is None:
+        # one local frame for every panel, from the truth near the hole (principal axes; the
+        # normal is the least one): a frame per mesh turned each panel by its own in-plane
+        # axes, and the colour range is the truth's so heights compare across panels
+        P = V[near] - c
+        vt = np.linalg.svd(P - P.mean(0), full_matrices=False)[2]
+        frame = (vt[0], vt[1], vt[2])
+        z = (V[near] - c) @ vt[2]
+        zlim = (np.percentile(z, 1), np.percentile(z, 99))
+    e1, e2, n = frame
     X, Y, Z = (V - c) @ e1, (V - c) @ e2, (V - c) @ n
     keep = np.all(near[F], axis=1)
-    ax.tripcolor(X, Y, F[keep], Z, shading="gouraud", cmap="viridis")
+    ax.tripcolor(X, Y, F[keep], Z, shading="gouraud", cmap="viridis", vmin=zlim[0], vmax=zlim[1])
+    ax.set_xlim(-rad, rad); ax.set_ylim(-rad, rad)
     ax.set_aspect("equal"); ax.set_title(os.path.basename(p)); ax.axis("off")
 plt.tight_layout(); plt.savefig(out, dpi=70)
