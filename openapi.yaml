@@ -741,6 +741,25 @@ components:
             type: string
         seconds:
           type: number
+    RimReport:
+      type: object
+      required: [surroundings_deg, rim_deg, sharpened, faired_edges]
+      properties:
+        surroundings_deg:
+          type: number
+          description: 95th percentile of the dihedral angles (degrees, 0 = flat) of the original surface's edges within three rings of the hole.
+        rim_deg:
+          type: number
+          description: The same percentile over the hole's rim edges (one face original, one new), as output.
+        sharpened:
+          type: number
+          minimum: 0
+          maximum: 1
+          description: Share of the first fill ring's withheld copied heights added back because the rim was smoother than its surroundings (0 when not needed or with seam_repair off).
+        faired_edges:
+          type: integer
+          minimum: 0
+          description: Rim edges sharper than the surroundings' percentile that were faired.
     HoleReport:
       type: object
       required: [loop_index, boundary_edges, vertices_added, faces_added]
@@ -763,6 +782,11 @@ components:
         relief:
           type: boolean
           description: Whether the hole received synthesized relief (false in smooth mode, or when relief was impossible for this hole; its warnings say why).
+        rim:
+          description: Relief mode - how the finished hole rim compares with the original surface around it (null otherwise). A visible seam shows as a rim angle far from the surroundings'.
+          oneOf:
+            - type: 'null'
+            - $ref: '#/components/schemas/RimReport'
         vertices_added:
           type: integer
         faces_added:

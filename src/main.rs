@@ -199,8 +199,9 @@ fn cmd_fill(
     }
     for h in &r.holes {
         let stages: Vec<String> = h.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
+        let rim = h.rim.as_ref().map_or(String::new(), |r| format!("; rim {:.1}° (surroundings {:.1}°)", r.rim_deg, r.surroundings_deg));
         eprintln!(
-            "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}",
+            "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}{rim}",
             h.loop_index, h.boundary_edges, h.vertices_added, h.faces_added, stages.join(", ")
         );
         for w in &h.warnings {

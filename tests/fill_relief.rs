@@ -82,11 +82,22 @@ fn check_closed_and_untouched(input: &Mesh, out: &Mesh) {
 fn check_pattern(h: fn(f64, f64) -> f64, name: &str) {
     let (_truth, input) = surface(h);
     let smooth = fill(&input, Mode::Smooth, Search::Fast);
+    assert!(smooth.report.holes[0].rim.is_none(), "{name}: the smooth mode reports no rim");
     let (s_rms, _, s_corr) = relief_stats(&input, &smooth.mesh, h);
     for search in [Search::Fast, Search::Exact] {
         let relief = fill(&input, Mode::Relief, search);
         check_closed_and_untouched(&input, &relief.mesh);
         assert!(relief.report.holes[0].relief, "{name}: relief was synthesized");
+        // the rim is no kink against the surface around it, and where it stays much smoother
+        // than the surroundings, the sharpening gave it the whole withheld copy
+        let rim = relief.report.holes[0].rim.clone().expect("relief mode reports the rim");
+        eprintln!("{name} {search:?}: rim {:.1}° against the surroundings' {:.1}° (sharpened {:.2}, {} faired)", rim.rim_deg, rim.surroundings_deg, rim.sharpened, rim.faired_edges);
+        assert!(
+            rim.rim_deg <= 1.1 * rim.surroundings_deg && (rim.sharpened == 1.0 || rim.rim_deg >= 0.8 * rim.surroundings_deg),
+            "{name} {search:?}: rim {:.1}° against the surroundings' {:.1}°",
+            rim.rim_deg,
+            rim.surroundings_deg
+        );
         let (rms, truth_rms, corr) = relief_stats(&input, &relief.mesh, h);
         eprintln!("{name} {search:?}: rms {rms:.3} (truth {truth_rms:.3}, smooth {s_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})");
         assert!(

@@ -124,10 +124,28 @@ pub struct HoleReport {
     /// Whether the hole received synthesized relief (false in smooth mode, or when relief
     /// synthesis was impossible for this hole: see its warnings).
     pub relief: bool,
+    /// How the finished rim compares with the surface around it (relief mode).
+    pub rim: Option<RimReport>,
     pub vertices_added: usize,
     pub faces_added: usize,
     pub stage_times: Vec<StageTime>,
     pub warnings: Vec<String>,
+}
+
+/// The hole's rim against the surface's own edges near it (relief mode; `fill/seam.rs`): a
+/// visible seam shows as a rim angle far from the surroundings'.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RimReport {
+    /// 95th percentile of the dihedral angles (degrees, 0 = flat) of the original surface's
+    /// edges within three rings of the hole.
+    pub surroundings_deg: f64,
+    /// The same percentile over the hole's rim edges (one face original, one new), as output.
+    pub rim_deg: f64,
+    /// Share (0–1) of the first fill ring's withheld copied heights added back because the
+    /// rim was smoother than its surroundings (0: not needed, or `seam_repair` off).
+    pub sharpened: f64,
+    /// Rim edges sharper than the surroundings' percentile that were faired.
+    pub faired_edges: usize,
 }
 
 /// A selected hole left open because its fill failed.
@@ -304,6 +322,7 @@ fn fill(
             exemplar_area_ratio: info.as_ref().map(|i| i.area_ratio),
             exemplars: info.as_ref().map(|i| i.exemplars),
             relief: info.is_some(),
+            rim: info.as_ref().and_then(|i| i.rim.clone()),
             vertices_added: patch.new_positions.len(),
             faces_added: patch.faces.len(),
             stage_times: patch.stage_times,

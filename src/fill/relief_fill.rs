@@ -13,10 +13,10 @@ use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
-use super::seam::{SeamDomain, repair_seam_kinks, sharpen_rim};
+use super::seam::{SeamDomain, reference_dihedral, repair_seam_kinks, rim_percentile, sharpen_rim};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
-use super::{Stage, StageTime};
+use super::{RimReport, Stage, StageTime};
 use crate::geometry::laplacian::{cotan_dirichlet_system, cotan_weights, laplacian_coordinates_guarded, vertex_areas};
 use crate::geometry::{jacobian_in_frame, jacobian_world_to_uv, mean_value_unit_square, tangent_frames_with_normals, vertex_normals};
 use crate::mesh::topology::Topology;
@@ -36,6 +36,7 @@ pub struct ReliefInfo {
     pub area_ratio: f64,
     pub exemplars: usize,
     pub domain_vertices: usize,
+    pub rim: Option<RimReport>,
 }
 
 /// Intermediate meshes for inspection (coarse S with its fill, relief magnitude per vertex).
@@ -271,22 +272,26 @@ pub fn relief_fill(
 
     // A rim smoother than the surface's own edges near the hole takes back part of its first
     // ring's copied heights; rim edges sharper than them are faired toward it.
+    let seam_domain = SeamDomain {
+        faces: &dom.faces,
+        n_region_faces: dom.n_region_faces,
+        topo: &dom.topology,
+        n_region: nr,
+        hole_loop: &dom.hole_loop,
+        ring: &ring,
+    };
+    let (mut sharpened, mut faired_edges) = (0.0, 0);
     if params.seam_repair {
         let t = begin(Stage::Seam)?;
-        let seam_domain = SeamDomain {
-            faces: &dom.faces,
-            n_region_faces: dom.n_region_faces,
-            topo: &dom.topology,
-            n_region: nr,
-            hole_loop: &dom.hole_loop,
-            ring: &ring,
-        };
         if !withheld.is_empty() {
-            sharpen_rim(&seam_domain, &mut x, &withheld);
+            sharpened = sharpen_rim(&seam_domain, &mut x, &withheld);
         }
-        repair_seam_kinks(&seam_domain, &mut x).map_err(|e| format!("seam repair: {e}"))?;
+        faired_edges = repair_seam_kinks(&seam_domain, &mut x).map_err(|e| format!("seam repair: {e}"))?.kinks;
         times.push(StageTime { stage: Stage::Seam.name(), seconds: t.elapsed().as_secs_f64() });
     }
+    let rim = reference_dihedral(&seam_domain, &x)
+        .zip(rim_percentile(&seam_domain, &x))
+        .map(|(surroundings_deg, rim_deg)| RimReport { surroundings_deg, rim_deg, sharpened, faired_edges });
 
     patch.new_positions.copy_from_slice(&x[nr..]);
     patch.stage_times.extend(times);
@@ -295,7 +300,7 @@ pub fn relief_fill(
         relief: synth.relief.clone(),
     });
     Ok((
-        ReliefInfo { offset_radius: dom.radius, area_ratio: dom.area_ratio, exemplars: synth.exemplars, domain_vertices: nd },
+        ReliefInfo { offset_radius: dom.radius, area_ratio: dom.area_ratio, exemplars: synth.exemplars, domain_vertices: nd, rim },
         debug,
     ))
 }

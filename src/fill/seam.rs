@@ -152,7 +152,7 @@ fn rim_dihedrals(d: &SeamDomain<'_>, x: &[Vec3]) -> Vec<(f64, u32, u32)> {
 }
 
 /// The rim's [`REFERENCE_PERCENTILE`] dihedral angle, `None` without rim edges.
-fn rim_percentile(d: &SeamDomain<'_>, x: &[Vec3]) -> Option<f64> {
+pub fn rim_percentile(d: &SeamDomain<'_>, x: &[Vec3]) -> Option<f64> {
     let mut a: Vec<f64> = rim_dihedrals(d, x).into_iter().map(|r| r.0).collect();
     percentile(&mut a, REFERENCE_PERCENTILE)
 }
