@@ -128,6 +128,8 @@ async fn submit_poll_download_fills_every_hole(db: Db) {
     assert_eq!(done["progress"], 1.0);
     assert_eq!(done["attempt"], 1);
     assert!(done["report"]["holes"].as_array().unwrap().len() == 2, "{done:#}");
+    // the rim report is the relief mode's (the relief tests check its values)
+    assert!(done["report"]["holes"].as_array().unwrap().iter().all(|h| h.get("rim") == Some(&serde_json::Value::Null)), "{done:#}");
     assert!(done["timings"]["run_seconds"].as_f64().unwrap() >= 0.0);
     assert!(done["finished_at"].as_str().is_some());
     assert_eq!(done["result"]["format"], "ply");
