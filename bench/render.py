@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Render filled meshes around a case's hole as height maps (relief along the base normal).
 
-usage: bench/render.py CASE_DIR OUT.png MESH.ply [MESH.ply ...]   (truth is drawn first)
+usage: bench/render.py [--shade] CASE_DIR OUT.png MESH.ply [MESH.ply ...]   (truth is drawn first)
+
+--shade draws the surface lit from the upper left (per-vertex normals) instead of heights: fine
+relief and seams show there, while a height map shows mostly the shape.
 """
 import json, os, sys
 import numpy as np
@@ -11,7 +14,10 @@ import matplotlib.pyplot as plt
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "..", "shared", "eval"))
 import meshlib  # noqa: E402
 
-case, out, meshes = sys.argv[1], sys.argv[2], sys.argv[3:]
+args = sys.argv[1:]
+shade = "--shade" in args
+args = [a for a in args if a != "--shade"]
+case, out, meshes = args[0], args[1], args[2:]
 meta = json.load(open(os.path.join(case, "meta.json")))
 h = meta["holes"][0]
 c = np.array(h["center"])
@@ -36,7 +42,18 @@ for ax, p in zip(np.atleast_1d(axes), paths):
     e1, e2, n = frame
     X, Y, Z = (V - c) @ e1, (V - c) @ e2, (V - c) @ n
     keep = np.all(near[F], axis=1)
-    ax.tripcolor(X, Y, F[keep], Z, shading="gouraud", cmap="viridis", vmin=zlim[0], vmax=zlim[1])
+    if shade:
+        L = np.stack([X, Y, Z], axis=1)
+        fn = np.cross(L[F[:, 1]] - L[F[:, 0]], L[F[:, 2]] - L[F[:, 0]])
+        vn = np.zeros_like(L)
+        for k in range(3):
+            np.add.at(vn, F[:, k], fn)
+        vn /= np.linalg.norm(vn, axis=1)[:, None] + 1e-300
+        vn *= np.sign(vn[near, 2].mean())  # normals toward the viewer
+        light = np.array([-1.0, 1.0, 1.5]) / np.linalg.norm([-1.0, 1.0, 1.5])
+        ax.tripcolor(X, Y, F[keep], vn @ light, shading="gouraud", cmap="gray", vmin=0.0, vmax=1.0)
+    else:
+        ax.tripcolor(X, Y, F[keep], Z, shading="gouraud", cmap="viridis", vmin=zlim[0], vmax=zlim[1])
     ax.set_xlim(-rad, rad); ax.set_ylim(-rad, rad)
     ax.set_aspect("equal"); ax.set_title(os.path.basename(p)); ax.axis("off")
 plt.tight_layout(); plt.savefig(out, dpi=70)
