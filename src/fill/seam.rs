@@ -169,8 +169,9 @@ const SHARPEN_TARGET: f64 = 0.95;
 /// [`REFERENCE_PERCENTILE`] dihedral below the region's, [`reference_dihedral`]) shows as a
 /// blurred band where the pattern's creases stop at the loop. The first fill ring moves by
 /// `s·sharpen[v]` (the part of the copied source heights that the heights' ramp withheld, see
-/// heights.rs), with the smallest `s ∈ [0, 1]` that lifts the rim's percentile to the
-/// reference (bisection; `s = 1` when even the full copy stays below). Returns `s`.
+/// heights.rs), with the smallest `s ∈ [0, 1]` that lifts the rim's percentile to
+/// [`SHARPEN_TARGET`] of the reference (bisection to 2⁻¹²; `s = 1` when even the full copy
+/// does not get there). Returns `s` (0: the rim was not smoother than the target).
 pub fn sharpen_rim(d: &SeamDomain<'_>, x: &mut [Vec3], sharpen: &[Vec3]) -> f64 {
     let (Some(reference), Some(now)) = (reference_dihedral(d, x), rim_percentile(d, x)) else { return 0.0 };
     let target = SHARPEN_TARGET * reference;
