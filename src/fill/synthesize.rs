@@ -15,7 +15,9 @@
 //! (u, v)), then k-coherence candidates — the sources of already
 //! synthesized neighbours shifted by the neighbour's offset, mapped between the two places
 //! through their Jacobians — plus a fixed stride of global candidates. A final coherence pass
-//! re-matches every hole vertex with its now complete window.
+//! re-matches every hole vertex with its now complete window; after a spiral first pass it
+//! visits the core (beyond half a window from the loop) from the centre out, then the outer
+//! rings from the loop in ([`core_first`]).
 
 use std::num::NonZero;
 
@@ -439,7 +441,12 @@ pub fn synthesize(
         Order::Context => most_context_first(&hole_windows, hole_order, &state, nv),
         Order::Spiral => (0..hole_order.len()).collect(),
     };
+    let coherence_visit: Vec<usize> = match order {
+        Order::Context => visit.clone(),
+        Order::Spiral => core_first(input.topo, hole_order, &state, half as usize),
+    };
     for pass in 0..2 {
+        let visit = if pass == 0 { &visit } else { &coherence_visit };
         for (step, &oi) in visit.iter().enumerate() {
             let v = hole_order[oi];
             if step % 64 == 0 && canceled() {
@@ -512,6 +519,31 @@ pub fn synthesize(
         }
     }
     Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
+}
+
+/// The coherence pass's order after a spiral first pass (indices into `hole_order`, which is
+/// breadth-first from the loop): the core, the vertices more than `rim_rings` rings inside the
+/// hole, from the centre out; then the outer rings in the spiral order. The spiral's fronts
+/// meet in the core with conflicting phases (a junction shaded renders show on voronoi and
+/// noise-band): re-matched first, the centre settles on one phase and spreads it outward,
+/// while the rings whose windows still reach the original surface (`rim_rings` = half a
+/// window) are re-matched last, toward the rim's phase. Reversing the whole pass broke that
+/// continuity (public bricks 0.90 → 0.83); README, Decisions.
+fn core_first(topo: &Topology, hole_order: &[u32], state: &[ReliefState], rim_rings: usize) -> Vec<usize> {
+    let mut ring = vec![usize::MAX; state.len()];
+    for &v in hole_order {
+        let r = topo
+            .neighbors(v)
+            .iter()
+            .map(|&u| if state[u as usize] != ReliefState::Unknown { 0 } else { ring[u as usize] })
+            .min()
+            .unwrap_or(usize::MAX);
+        ring[v as usize] = r.saturating_add(1);
+    }
+    let in_core = |oi: usize| ring[hole_order[oi] as usize] > rim_rings;
+    let mut order: Vec<usize> = (0..hole_order.len()).rev().filter(|&oi| in_core(oi)).collect();
+    order.extend((0..hole_order.len()).filter(|&oi| !in_core(oi)));
+    order
 }
 
 /// Visiting order by most known context first: the next hole vertex is the one whose window
