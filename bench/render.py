@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Render filled meshes around a case's hole as height maps (relief along the base normal).
 
-usage: bench/render.py [--shade] CASE_DIR OUT.png MESH.ply [MESH.ply ...]   (truth is drawn first)
+usage: bench/render.py [--shade] [--hole K] CASE_DIR OUT.png MESH.ply [MESH.ply ...]
+(truth is drawn first; --hole picks the case's K-th hole in meta.json, default 0)
 
 --shade draws the surface lit from the upper left (per-vertex normals) instead of heights: fine
 relief and seams show there, while a height map shows mostly the shape.
@@ -17,9 +18,14 @@ import meshlib  # noqa: E402
 args = sys.argv[1:]
 shade = "--shade" in args
 args = [a for a in args if a != "--shade"]
+hole = 0
+if "--hole" in args:
+    k = args.index("--hole")
+    hole = int(args[k + 1])
+    del args[k:k + 2]
 case, out, meshes = args[0], args[1], args[2:]
 meta = json.load(open(os.path.join(case, "meta.json")))
-h = meta["holes"][0]
+h = meta["holes"][hole]
 c = np.array(h["center"])
 rad = h["radius"] * 1.8
 paths = [os.path.join(case, "truth.ply")] + meshes
