@@ -174,7 +174,7 @@ pub fn relief_fill(
         // the requested size: shrink the window, and say so.
         let mut signature = params.signature.clone();
         let synth = loop {
-            let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), unit };
+            let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), ring: &ring, unit };
             match synthesize(input, &signature, params.search, params.order, &order, canceled) {
                 Err(SynthesisError::NoExemplar(n)) if n > 3 => {
                     signature.size = n - 2;
@@ -281,15 +281,17 @@ pub fn relief_fill(
         ring: &ring,
     };
     let (mut sharpened, mut faired_edges) = (0.0, 0);
-    if params.seam_repair {
+    // The region never moves: one reference for both steps and the report.
+    let reference = reference_dihedral(&seam_domain, &x);
+    if let (true, Some(limit)) = (params.seam_repair, reference) {
         let t = begin(Stage::Seam)?;
         if !withheld.is_empty() {
-            sharpened = sharpen_rim(&seam_domain, &mut x, &withheld);
+            sharpened = sharpen_rim(&seam_domain, &mut x, &withheld, limit);
         }
-        faired_edges = repair_seam_kinks(&seam_domain, &mut x).map_err(|e| format!("seam repair: {e}"))?.kinks;
+        faired_edges = repair_seam_kinks(&seam_domain, &mut x, limit).map_err(|e| format!("seam repair: {e}"))?;
         times.push(StageTime { stage: Stage::Seam.name(), seconds: t.elapsed().as_secs_f64() });
     }
-    let rim = reference_dihedral(&seam_domain, &x)
+    let rim = reference
         .zip(rim_percentile(&seam_domain, &x))
         .map(|(surroundings_deg, rim_deg)| RimReport { surroundings_deg, rim_deg, sharpened, faired_edges });
 

@@ -37,15 +37,6 @@ const GAIN: f64 = 3.0;
 /// Fill rings the fairing moves.
 const BAND_RINGS: usize = 2;
 
-/// What the repair found.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SeamRepair {
-    /// The reference dihedral angle, degrees.
-    pub limit_deg: f64,
-    /// Rim edges above it.
-    pub kinks: usize,
-}
-
 /// The domain as the repair reads it: vertices `0..n_region` are the original region (never
 /// moved), the rest the fill; faces `0..n_region_faces` are the region's; `ring[v]` is a fill
 /// vertex's edge distance from the loop (0 on the loop, `usize::MAX` in the region).
@@ -78,7 +69,8 @@ fn dihedral(d: &SeamDomain<'_>, x: &[Vec3], h: u32) -> Option<(f64, u32, u32)> {
 }
 
 /// The reference dihedral angle (degrees): the [`REFERENCE_PERCENTILE`] of the region's own
-/// edges within [`REFERENCE_RINGS`] rings of the loop; `None` without such edges.
+/// edges within [`REFERENCE_RINGS`] rings of the loop; `None` without such edges. The region
+/// never moves, so one reference serves [`sharpen_rim`], [`repair_seam_kinks`] and the report.
 pub fn reference_dihedral(d: &SeamDomain<'_>, x: &[Vec3]) -> Option<f64> {
     let nr = d.n_region;
     let region_face = |f: u32| (f as usize) < d.n_region_faces;
@@ -170,10 +162,11 @@ const SHARPEN_TARGET: f64 = 0.95;
 /// blurred band where the pattern's creases stop at the loop. The first fill ring moves by
 /// `s·sharpen[v]` (the part of the copied source heights that the heights' ramp withheld, see
 /// heights.rs), with the smallest `s ∈ [0, 1]` that lifts the rim's percentile to
-/// [`SHARPEN_TARGET`] of the reference (bisection to 2⁻¹²; `s = 1` when even the full copy
-/// does not get there). Returns `s` (0: the rim was not smoother than the target).
-pub fn sharpen_rim(d: &SeamDomain<'_>, x: &mut [Vec3], sharpen: &[Vec3]) -> f64 {
-    let (Some(reference), Some(now)) = (reference_dihedral(d, x), rim_percentile(d, x)) else { return 0.0 };
+/// [`SHARPEN_TARGET`] of `reference` ([`reference_dihedral`]; bisection to 2⁻¹²; `s = 1` when
+/// even the full copy does not get there). Returns `s` (0: the rim was not smoother than the
+/// target).
+pub fn sharpen_rim(d: &SeamDomain<'_>, x: &mut [Vec3], sharpen: &[Vec3], reference: f64) -> f64 {
+    let Some(now) = rim_percentile(d, x) else { return 0.0 };
     let target = SHARPEN_TARGET * reference;
     if now >= target {
         return 0.0;
@@ -205,13 +198,12 @@ pub fn sharpen_rim(d: &SeamDomain<'_>, x: &mut [Vec3], sharpen: &[Vec3]) -> f64 
     hi
 }
 
-/// Repairs the rim kinks of the fill in `x` (see the module documentation).
-pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3]) -> Result<SeamRepair, FairError> {
+/// Repairs the rim kinks of the fill in `x` against `limit`, the reference dihedral angle
+/// ([`reference_dihedral`]; see the module documentation). Returns the number of rim edges
+/// above it (the kinks).
+pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3], limit: f64) -> Result<usize, FairError> {
     let (nr, nd) = (d.n_region, x.len());
     let region_face = |f: u32| (f as usize) < d.n_region_faces;
-    let Some(limit) = reference_dihedral(d, x) else {
-        return Ok(SeamRepair { limit_deg: f64::INFINITY, kinks: 0 });
-    };
 
     // Pull weights of the first ring from the kinked rim edges, then the second ring's.
     let mut w = vec![0.0f64; nd];
@@ -230,7 +222,7 @@ pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3]) -> Result<SeamRepai
         }
     }
     if kinks == 0 {
-        return Ok(SeamRepair { limit_deg: limit, kinks });
+        return Ok(kinks);
     }
     for r in 2..=BAND_RINGS {
         let taper = 1.0 - (r - 1) as f64 / BAND_RINGS as f64;
@@ -250,7 +242,7 @@ pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3]) -> Result<SeamRepai
             x[v] += step;
         }
     }
-    Ok(SeamRepair { limit_deg: limit, kinks })
+    Ok(kinks)
 }
 
 #[cfg(test)]
@@ -359,16 +351,17 @@ mod tests {
         let d = disk.domain();
         let before = positions.clone();
         let mut x = positions.clone();
-        let r = repair_seam_kinks(&d, &mut x).expect("repair");
-        assert!(r.limit_deg < 1e-6, "flat surroundings: limit {}", r.limit_deg);
-        assert!(r.kinks > 20, "every rim edge is a kink, got {}", r.kinks);
+        let limit = super::reference_dihedral(&d, &x).expect("region edges");
+        assert!(limit < 1e-6, "flat surroundings: limit {limit}");
+        let kinks = repair_seam_kinks(&d, &mut x, limit).expect("repair");
+        assert!(kinks > 20, "every rim edge is a kink, got {kinks}");
         let (b, a) = (rim_max(&d, &before), rim_max(&d, &x));
         assert!(a < 0.5 * b, "rim dihedral {b:.1}° → {a:.1}°");
         assert_only_rings_moved(&disk, &before, &x, 1..=2);
         // a rim sharper than its surroundings is no case for sharpening
         let withheld = vec![Vec3::z(); x.len()];
         let mut y = before.clone();
-        assert_eq!(sharpen_rim(&d, &mut y, &withheld), 0.0);
+        assert_eq!(sharpen_rim(&d, &mut y, &withheld, limit), 0.0);
         assert_only_rings_moved(&disk, &before, &y, 1..=0);
     }
 
@@ -390,7 +383,7 @@ mod tests {
         let target = super::SHARPEN_TARGET * reference;
         let withheld = lift(1.0);
         let mut x = before.clone();
-        let s = sharpen_rim(&d, &mut x, &withheld);
+        let s = sharpen_rim(&d, &mut x, &withheld, reference);
         assert!(s > 0.0 && s < 1.0, "strength {s}");
         let after = super::rim_percentile(&d, &x).expect("rim edges");
         assert!(after >= target, "rim {after:.2}° against the target {target:.2}°");
@@ -405,7 +398,7 @@ mod tests {
             assert!((x[v] - (before[v] + withheld[v] * s)).norm() < 1e-12, "vertex {v} moved along its share of the lift");
         }
         let mut z = before.clone();
-        assert_eq!(sharpen_rim(&d, &mut z, &lift(1e-4)), 1.0);
+        assert_eq!(sharpen_rim(&d, &mut z, &lift(1e-4), reference), 1.0);
         assert!(super::rim_percentile(&d, &z).expect("rim edges") < target);
     }
 }

@@ -49,6 +49,9 @@ pub struct SynthesisInput<'a> {
     /// Tangent-space relief; meaningful where `state` is `Known`.
     pub relief: Vec<Vec3>,
     pub state: Vec<ReliefState>,
+    /// Each vertex's edge distance from the hole loop through the hole (0 on the loop,
+    /// `usize::MAX` in the region); orders the coherence pass.
+    pub ring: &'a [usize],
     /// World-space sample spacing.
     pub unit: f64,
 }
@@ -443,7 +446,7 @@ pub fn synthesize(
     };
     let coherence_visit: Vec<usize> = match order {
         Order::Context => visit.clone(),
-        Order::Spiral => core_first(input.topo, hole_order, &state, half as usize),
+        Order::Spiral => core_first(input.ring, hole_order, half as usize),
     };
     for pass in 0..2 {
         let visit = if pass == 0 { &visit } else { &coherence_visit };
@@ -523,23 +526,13 @@ pub fn synthesize(
 
 /// The coherence pass's order after a spiral first pass (indices into `hole_order`, which is
 /// breadth-first from the loop): the core, the vertices more than `rim_rings` rings inside the
-/// hole, from the centre out; then the outer rings in the spiral order. The spiral's fronts
+/// hole (`ring`), from the centre out; then the outer rings in the spiral order. The spiral's fronts
 /// meet in the core with conflicting phases (a junction shaded renders show on voronoi and
 /// noise-band): re-matched first, the centre settles on one phase and spreads it outward,
 /// while the rings whose windows still reach the original surface (`rim_rings` = half a
 /// window) are re-matched last, toward the rim's phase. Reversing the whole pass broke that
 /// continuity (public bricks 0.90 → 0.83); README, Decisions.
-fn core_first(topo: &Topology, hole_order: &[u32], state: &[ReliefState], rim_rings: usize) -> Vec<usize> {
-    let mut ring = vec![usize::MAX; state.len()];
-    for &v in hole_order {
-        let r = topo
-            .neighbors(v)
-            .iter()
-            .map(|&u| if state[u as usize] != ReliefState::Unknown { 0 } else { ring[u as usize] })
-            .min()
-            .unwrap_or(usize::MAX);
-        ring[v as usize] = r.saturating_add(1);
-    }
+fn core_first(ring: &[usize], hole_order: &[u32], rim_rings: usize) -> Vec<usize> {
     let in_core = |oi: usize| ring[hole_order[oi] as usize] > rim_rings;
     let mut order: Vec<usize> = (0..hole_order.len()).rev().filter(|&oi| in_core(oi)).collect();
     order.extend((0..hole_order.len()).filter(|&oi| !in_core(oi)));
