@@ -17,7 +17,8 @@
 //! through their Jacobians — plus a fixed stride of global candidates. A final coherence pass
 //! re-matches every hole vertex with its now complete window; after a spiral first pass it
 //! visits the core (beyond half a window from the loop) from the centre out, then the outer
-//! rings from the loop in ([`core_first`]).
+//! rings from the loop in ([`core_first`]). Last, each core vertex's relief becomes the mean
+//! of what the windows around it propose for it ([`vote_core_relief`]).
 
 use std::num::NonZero;
 
@@ -521,7 +522,106 @@ pub fn synthesize(
             state[v as usize] = ReliefState::Known;
         }
     }
+    let votes = vote_core_relief(
+        &VoteDomain { topo: input.topo, uv: input.uv, jacobians: input.jacobians, ring: input.ring, known: &known_at_start, relief: &relief },
+        hole_order,
+        &sources,
+        half as usize,
+        &knn,
+    );
+    for (v, r) in votes {
+        relief[v as usize] = r;
+    }
     Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
+}
+
+/// Rings of hole vertices around a core vertex whose copies vote on its relief
+/// ([`vote_core_relief`]). On the public cases and 56 holes of `bench/cut_holes.py` (28
+/// patterned, 14 small, 12 scans; README, Decisions): 2 rings raised the public bricks hole's
+/// pattern ratio from 0.84 to 0.91 and the 28 patterned holes' mean from 0.859 to 0.865; 3
+/// rings gave the same means.
+const VOTE_RINGS: usize = 2;
+
+/// What [`vote_core_relief`] reads: the domain's (u, v) chart, the Jacobians (columns: the
+/// (u, v) step of a unit world step along T and B), each vertex's hole ring, which vertices
+/// were known before synthesis, and the relief (read only where known).
+struct VoteDomain<'a> {
+    topo: &'a Topology,
+    uv: &'a [[f64; 2]],
+    jacobians: &'a [Matrix2<f64>],
+    ring: &'a [usize],
+    known: &'a [bool],
+    relief: &'a [Vec3],
+}
+
+/// Relief voting in the hole's core, an addition to DESIGN §2.7 after the averaging step of
+/// texture optimization (Kwatra et al. 2005). A hole vertex copies one exemplar's relief; its
+/// neighbours copied theirs from other places when the synthesis switched patches, and the
+/// reconstruction integrates the mismatch into blur and dents (lumpy brick tops). Here each
+/// hole vertex `v` within [`VOTE_RINGS`] rings of a core vertex `u` (ring > `rim_rings`)
+/// proposes the relief found at its source shifted by the offset from `v` to `u` (mapped
+/// through both Jacobians, like a coherence candidate; the known relief interpolated there
+/// with `knn`'s weights), and `u` takes the proposals' mean: where the copies are coherent they
+/// all propose the same value and nothing changes, an isolated stray copy is outvoted. The
+/// rings within half a window of the loop keep their copies: their windows were matched
+/// against the original surface next to them, and voting them too moved the public scans'
+/// seams by 1–1.5° (bunny −2.7° → −4.2°, igea +2.9° → +3.6° from the truth's). Returns the
+/// voted relief of every core vertex with at least one proposal.
+fn vote_core_relief(
+    d: &VoteDomain<'_>,
+    hole_order: &[u32],
+    sources: &[u32],
+    rim_rings: usize,
+    knn: &(dyn Fn(Vector2<f64>, &mut Vec<(u32, f32)>) + Sync),
+) -> Vec<(u32, Vec3)> {
+    let inside = |p: &Vector2<f64>| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y);
+    let copied = |v: u32| sources[v as usize] != u32::MAX;
+    let uv = |v: u32| Vector2::new(d.uv[v as usize][0], d.uv[v as usize][1]);
+    hole_order
+        .par_iter()
+        .filter(|&&u| d.ring[u as usize] != usize::MAX && d.ring[u as usize] > rim_rings && copied(u))
+        .filter_map(|&u| {
+            // the hole vertices within VOTE_RINGS rings of u, u first
+            let mut near = vec![u];
+            let mut frontier = 0;
+            for _ in 0..VOTE_RINGS {
+                let end = near.len();
+                for i in frontier..end {
+                    for w in d.topo.neighbors(near[i]) {
+                        if copied(w) && !near.contains(&w) {
+                            near.push(w);
+                        }
+                    }
+                }
+                frontier = end;
+            }
+            let (mut sum, mut count) = (Vec3::zeros(), 0usize);
+            let mut nb = Vec::new();
+            for &v in &near {
+                let s = sources[v as usize];
+                let Some(to_world) = d.jacobians[v as usize].try_inverse() else { continue };
+                let at = uv(s) + d.jacobians[s as usize] * (to_world * (uv(u) - uv(v)));
+                if !inside(&at) {
+                    continue;
+                }
+                nb.clear();
+                knn(at, &mut nb);
+                if !d.known[nb[0].0 as usize] {
+                    continue; // the shifted source falls into the hole
+                }
+                let (mut r, mut wsum) = (Vec3::zeros(), 0.0f64);
+                for &(x, w) in &nb {
+                    if d.known[x as usize] {
+                        r += d.relief[x as usize] * w as f64;
+                        wsum += w as f64;
+                    }
+                }
+                sum += r / wsum;
+                count += 1;
+            }
+            (count > 0).then(|| (u, sum / count as f64))
+        })
+        .collect()
 }
 
 /// The coherence pass's order after a spiral first pass (indices into `hole_order`, which is
@@ -684,7 +784,107 @@ impl UvGrid {
 
 #[cfg(test)]
 mod tests {
-    use super::{ReliefState, UvGrid, Window, most_context_first};
+    use super::{ReliefState, UvGrid, VoteDomain, Window, most_context_first, vote_core_relief};
+    use crate::mesh::Vec3;
+    use crate::mesh::generate::square_grid;
+    use crate::mesh::topology::Topology;
+    use nalgebra::{Matrix2, Vector2};
+
+    /// A 60 × 40 grid (unit step) with a hole of radius 8 around (15, 20) whose vertices
+    /// copied the relief 25 steps to their right, a smooth analytic field; returns the pieces
+    /// of a vote: topology, (u, v) = position / 60, Jacobians, rings, known flags, relief
+    /// (copies in the hole), the hole's vertices and their sources.
+    fn shifted_hole() -> (Topology, Vec<[f64; 2]>, Vec<Matrix2<f64>>, Vec<usize>, Vec<bool>, Vec<Vec3>, Vec<u32>, Vec<u32>) {
+        let (nx, ny) = (60usize, 40usize);
+        let m = square_grid(nx, ny, 1.0);
+        let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
+        let uv: Vec<[f64; 2]> = m.positions.iter().map(|p| [p.x / 60.0, p.y / 60.0]).collect();
+        let jac = vec![Matrix2::identity() / 60.0; uv.len()];
+        let field = |p: &Vec3| Vec3::new((0.7 * p.x).sin(), (0.5 * p.y).cos(), 0.2 * p.x);
+        let known: Vec<bool> = m.positions.iter().map(|p| ((p.x - 15.0).powi(2) + (p.y - 20.0).powi(2)).sqrt() > 8.0).collect();
+        let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+        let mut sources = vec![u32::MAX; uv.len()];
+        let mut hole = Vec::new();
+        for j in 0..=ny {
+            for i in 0..=nx {
+                if !known[id(i, j) as usize] {
+                    sources[id(i, j) as usize] = id(i + 25, j);
+                    hole.push(id(i, j));
+                }
+            }
+        }
+        let relief: Vec<Vec3> = (0..uv.len()).map(|v| if known[v] { field(&m.positions[v]) } else { field(&m.positions[sources[v] as usize]) }).collect();
+        // rings: edge distance from the known vertices through the hole
+        let mut ring: Vec<usize> = known.iter().map(|&k| if k { usize::MAX } else { 0 }).collect();
+        let mut front: Vec<u32> = (0..uv.len() as u32).filter(|&v| known[v as usize]).collect();
+        let mut r = 0;
+        while !front.is_empty() {
+            r += 1;
+            let mut next = Vec::new();
+            for &a in &front {
+                for b in topo.neighbors(a) {
+                    if ring[b as usize] == 0 {
+                        ring[b as usize] = r;
+                        next.push(b);
+                    }
+                }
+            }
+            front = next;
+        }
+        (topo, uv, jac, ring, known, relief, hole, sources)
+    }
+
+    /// The 3 nearest (u, v) points by brute force, with inverse-squared-distance weights.
+    fn brute_knn(uv: &[[f64; 2]]) -> impl Fn(Vector2<f64>, &mut Vec<(u32, f32)>) + Sync + '_ {
+        move |p, out| {
+            let mut all: Vec<(f64, u32)> = uv.iter().enumerate().map(|(i, q)| ((q[0] - p.x).powi(2) + (q[1] - p.y).powi(2), i as u32)).collect();
+            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            out.extend(all[..3].iter().map(|&(d, i)| (i, (1.0 / d.max(1e-24)) as f32)));
+        }
+    }
+
+    /// Coherent copies (one shift for the whole hole) all propose what the vertex already
+    /// has: the vote changes nothing, and only core vertices (beyond the rim rings) vote.
+    #[test]
+    fn coherent_copies_pass_the_vote_unchanged() {
+        let (topo, uv, jac, ring, known, relief, hole, sources) = shifted_hole();
+        let d = VoteDomain { topo: &topo, uv: &uv, jacobians: &jac, ring: &ring, known: &known, relief: &relief };
+        let votes = vote_core_relief(&d, &hole, &sources, 3, &brute_knn(&uv));
+        let core = hole.iter().filter(|&&v| ring[v as usize] > 3).count();
+        assert!(core > 20, "{core} core vertices");
+        assert_eq!(votes.len(), core);
+        for (v, r) in votes {
+            assert!(ring[v as usize] > 3);
+            assert!((r - relief[v as usize]).norm() < 1e-9, "vertex {v}: {r:?} vs {:?}", relief[v as usize]);
+        }
+    }
+
+    /// One core vertex copied from the wrong place: its neighbours' copies outvote it (its
+    /// voted relief is within a tenth of the error of the coherent value), and its stray
+    /// proposal moves its neighbours by less than that.
+    #[test]
+    fn a_stray_copy_is_outvoted() {
+        let (topo, uv, jac, ring, known, mut relief, hole, mut sources) = shifted_hole();
+        let u0 = *hole.iter().find(|&&v| ring[v as usize] == 6).unwrap();
+        let right = relief[u0 as usize];
+        // 10 rows up and 5 columns right of the coherent source: different relief
+        let stray = sources[u0 as usize] + 10 * 61 + 5;
+        assert!(known[stray as usize]);
+        sources[u0 as usize] = stray;
+        relief[u0 as usize] = relief[stray as usize];
+        let wrong = relief[u0 as usize];
+        let error = (wrong - right).norm();
+        assert!(error > 0.5, "the stray copy differs: {error}");
+        let d = VoteDomain { topo: &topo, uv: &uv, jacobians: &jac, ring: &ring, known: &known, relief: &relief };
+        let votes = vote_core_relief(&d, &hole, &sources, 3, &brute_knn(&uv));
+        let voted = votes.iter().find(|x| x.0 == u0).unwrap().1;
+        assert!((voted - right).norm() < 0.1 * error, "voted {voted:?}, coherent {right:?}, stray {wrong:?}");
+        for &(v, r) in &votes {
+            if v != u0 {
+                assert!((r - relief[v as usize]).norm() < 0.1 * error, "neighbour {v} moved by {}", (r - relief[v as usize]).norm());
+            }
+        }
+    }
 
     /// The vertex with the most known samples goes first, ties go to the earlier one in the
     /// ring order, and visiting a vertex makes it known context for the windows that sample it.
