@@ -536,7 +536,7 @@ pub fn synthesize(
 }
 
 /// Rings of hole vertices around a core vertex whose copies vote on its relief
-/// ([`vote_core_relief`]). On the public cases and 56 holes of `bench/cut_holes.py` (28
+/// ([`vote_core_relief`]). On the public cases and 54 holes of `bench/cut_holes.py` (28
 /// patterned, 14 small, 12 scans; README, Decisions): 2 rings raised the public bricks hole's
 /// pattern ratio from 0.84 to 0.91 and the 28 patterned holes' mean from 0.859 to 0.865; 3
 /// rings gave the same means.
