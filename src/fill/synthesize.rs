@@ -432,11 +432,7 @@ pub fn synthesize(
     let stride = (ne / GLOBAL_CANDIDATES).max(1);
     // Coherence candidate for v from a neighbour w with source s: s shifted by (v − w).
     let coherent = |v: u32, w: u32, s: u32| -> Option<usize> {
-        let jw = input.jacobians[w as usize];
-        let js = input.jacobians[s as usize];
-        let duv = Vector2::new(input.uv[v as usize][0] - input.uv[w as usize][0], input.uv[v as usize][1] - input.uv[w as usize][1]);
-        let step = jw.try_inverse()? * duv; // world (T, B) step at w
-        let target = Vector2::new(input.uv[s as usize][0], input.uv[s as usize][1]) + js * step;
+        let target = shifted_source(input.uv, input.jacobians, v, w, s)?;
         let r = ex_tree.query(&[target.x, target.y]).nearest_one::<SquaredEuclidean<f64>>().execute();
         Some(r.item as usize)
     };
@@ -535,6 +531,16 @@ pub fn synthesize(
     Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
 }
 
+/// Where vertex `v` lies as seen from its neighbour `w` copied from `s`: `s`'s (u, v) plus the
+/// step from `w` to `v`, taken to the world (T, B) step through `w`'s Jacobian and back to
+/// (u, v) through `s`'s. `None` when `w`'s Jacobian is singular. The coherence candidates
+/// and the core vote both read it.
+fn shifted_source(uv: &[[f64; 2]], jacobians: &[Matrix2<f64>], v: u32, w: u32, s: u32) -> Option<Vector2<f64>> {
+    let duv = Vector2::new(uv[v as usize][0] - uv[w as usize][0], uv[v as usize][1] - uv[w as usize][1]);
+    let step = jacobians[w as usize].try_inverse()? * duv; // world (T, B) step at w
+    Some(Vector2::new(uv[s as usize][0], uv[s as usize][1]) + jacobians[s as usize] * step)
+}
+
 /// Rings of hole vertices around a core vertex whose copies vote on its relief
 /// ([`vote_core_relief`]). On the public cases and 54 holes of `bench/cut_holes.py` (28
 /// patterned, 14 small, 12 scans; README, Decisions): 2 rings raised the public bricks hole's
@@ -576,7 +582,6 @@ fn vote_core_relief(
 ) -> Vec<(u32, Vec3)> {
     let inside = |p: &Vector2<f64>| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y);
     let copied = |v: u32| sources[v as usize] != u32::MAX;
-    let uv = |v: u32| Vector2::new(d.uv[v as usize][0], d.uv[v as usize][1]);
     hole_order
         .par_iter()
         .filter(|&&u| d.ring[u as usize] != usize::MAX && d.ring[u as usize] > rim_rings && copied(u))
@@ -598,9 +603,7 @@ fn vote_core_relief(
             let (mut sum, mut count) = (Vec3::zeros(), 0usize);
             let mut nb = Vec::new();
             for &v in &near {
-                let s = sources[v as usize];
-                let Some(to_world) = d.jacobians[v as usize].try_inverse() else { continue };
-                let at = uv(s) + d.jacobians[s as usize] * (to_world * (uv(u) - uv(v)));
+                let Some(at) = shifted_source(d.uv, d.jacobians, u, v, sources[v as usize]) else { continue };
                 if !inside(&at) {
                     continue;
                 }
