@@ -41,12 +41,29 @@ impl Control for Deadline {
 }
 
 const SMOOTH_STAGES: [&str; 3] = ["triangulate", "refine", "fair"];
-const RELIEF_STAGES: [&str; 13] =
-    ["triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize", "highpass", "reconstruct", "heights", "relax", "seam"];
+const RELIEF_STAGES: [&str; 13] = [
+    "triangulate",
+    "refine",
+    "fair",
+    "offset",
+    "smooth",
+    "laplacian",
+    "parameterize",
+    "synthesize",
+    "highpass",
+    "reconstruct",
+    "heights",
+    "relax",
+    "seam",
+];
 
 /// Least-squares slope of log y vs log x.
 fn loglog_slope(pts: &[(f64, f64)]) -> Option<f64> {
-    let pts: Vec<(f64, f64)> = pts.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|&(x, y)| (x.ln(), y.ln())).collect();
+    let pts: Vec<(f64, f64)> = pts
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|&(x, y)| (x.ln(), y.ln()))
+        .collect();
     if pts.len() < 2 {
         return None;
     }
@@ -71,7 +88,13 @@ fn predict(pts: &[(f64, f64)], x: f64) -> Option<f64> {
 
 /// Seconds spent in stage `name` over all holes; NaN (printed "-") when the stage did not run.
 fn stage(out: &FillOutcome, name: &str) -> f64 {
-    let mut times = out.report.holes.iter().flat_map(|h| &h.stage_times).filter(|s| s.stage == name).peekable();
+    let mut times = out
+        .report
+        .holes
+        .iter()
+        .flat_map(|h| &h.stage_times)
+        .filter(|s| s.stage == name)
+        .peekable();
     if times.peek().is_none() {
         return f64::NAN;
     }
@@ -85,7 +108,11 @@ struct Args {
 }
 
 fn parse_args() -> Args {
-    let mut a = Args { budget: 540.0, exact_limit: 60.0, quick: false };
+    let mut a = Args {
+        budget: 540.0,
+        exact_limit: 60.0,
+        quick: false,
+    };
     let mut it = std::env::args().skip(1);
     while let Some(s) = it.next() {
         match s.as_str() {
@@ -112,7 +139,12 @@ fn holed_lattice(side: f64, r: f64, z: impl Fn(f64, f64) -> f64) -> Mesh {
 }
 
 fn params(mode: Mode, search: Search, near: Vec3) -> FillParams {
-    FillParams { mode, search, holes: HoleSelection::Near(vec![[near.x, near.y, near.z]]), ..FillParams::default() }
+    FillParams {
+        mode,
+        search,
+        holes: HoleSelection::Near(vec![[near.x, near.y, near.z]]),
+        ..FillParams::default()
+    }
 }
 
 /// Estimated working-domain vertices: input vertices within the offset radius (planar) of the
@@ -123,10 +155,15 @@ fn domain_estimate(prep: &Prepared, out: &FillOutcome) -> Option<usize> {
     let lp = &out.report.loops[h.loop_index];
     let pos = &prep.mesh.positions;
     let c = Vec3::new(lp.centroid[0], lp.centroid[1], 0.0);
-    let r_loop = lp.vertices.iter().map(|&v| {
-        let p = pos[v as usize];
-        (Vec3::new(p.x, p.y, 0.0) - c).norm()
-    }).sum::<f64>() / lp.vertices.len() as f64;
+    let r_loop = lp
+        .vertices
+        .iter()
+        .map(|&v| {
+            let p = pos[v as usize];
+            (Vec3::new(p.x, p.y, 0.0) - c).norm()
+        })
+        .sum::<f64>()
+        / lp.vertices.len() as f64;
     let ring = pos
         .iter()
         .filter(|p| {
@@ -171,7 +208,11 @@ fn print_table(title: &str, stages: &[&str], rows: &[Row], relief: bool) {
             cells.extend(stages.iter().map(|_| "-".to_string()));
             cells.push("-".into());
         } else {
-            cells.extend(r.stages.iter().map(|s| if s.is_nan() { "-".to_string() } else { format!("{s:.3}") }));
+            cells.extend(
+                r.stages
+                    .iter()
+                    .map(|s| if s.is_nan() { "-".to_string() } else { format!("{s:.3}") }),
+            );
             cells.push(format!("{:.3}", r.total));
         }
         cells.push(r.note.clone());
@@ -192,7 +233,11 @@ fn stage_exponents(rows: &[Row], stages: &[&str], size: impl Fn(&Row) -> Option<
         .iter()
         .enumerate()
         .map(|(i, s)| {
-            let pts: Vec<(f64, f64)> = ok.iter().filter_map(|r| Some((size(r)?, r.stages[i]))).filter(|p| p.1 > 1e-4 && p.1.is_finite()).collect();
+            let pts: Vec<(f64, f64)> = ok
+                .iter()
+                .filter_map(|r| Some((size(r)?, r.stages[i])))
+                .filter(|p| p.1 > 1e-4 && p.1.is_finite())
+                .collect();
             format!("{s} {}", loglog_slope(&pts).map_or("n/a".into(), |v| format!("{v:.2}")))
         })
         .collect();
@@ -203,11 +248,19 @@ fn main() {
     let args = parse_args();
     let t_start = Instant::now();
     let left = |t: &Instant| args.budget - t.elapsed().as_secs_f64();
-    println!("# meshmend fill scaling (release; {} threads; budget {} s)", rayon::current_num_threads(), args.budget);
+    println!(
+        "# meshmend fill scaling (release; {} threads; budget {} s)",
+        rayon::current_num_threads(),
+        args.budget
+    );
 
     // ---- smooth: flat lattice -----------------------------------------------------------------
     // A round hole of radius r in this lattice has ≈ 7.05·r boundary edges (141 at r = 20).
-    let targets: &[usize] = if args.quick { &[50, 100, 200, 500] } else { &[50, 100, 200, 500, 1000, 2000, 5000] };
+    let targets: &[usize] = if args.quick {
+        &[50, 100, 200, 500]
+    } else {
+        &[50, 100, 200, 500, 1000, 2000, 5000]
+    };
     let mut rows = Vec::new();
     let mut fit: Vec<(f64, f64)> = Vec::new(); // (target edges, wall of build + fill)
     for &n in targets {
@@ -216,8 +269,16 @@ fn main() {
         if let Some(p) = predict(&fit, n as f64) {
             // keep 40 % of the budget for the relief and sphere sections
             if p > left(&t_start) - 0.4 * args.budget {
-                rows.push(Row { label: format!("r={r:.0}"), edges: n, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
-                    note: format!("skipped: predicted {p:.0} s > budget left") });
+                rows.push(Row {
+                    label: format!("r={r:.0}"),
+                    edges: n,
+                    added: 0,
+                    domain: None,
+                    exemplars: None,
+                    stages: vec![],
+                    total: 0.0,
+                    note: format!("skipped: predicted {p:.0} s > budget left"),
+                });
                 continue;
             }
         }
@@ -232,8 +293,16 @@ fn main() {
         if !h.warnings.is_empty() {
             note += &format!("; {}", h.warnings.join("; "));
         }
-        rows.push(Row { label: format!("r={r:.0}"), edges: h.boundary_edges, added: h.vertices_added, domain: None, exemplars: None,
-            stages, total: out.report.seconds, note });
+        rows.push(Row {
+            label: format!("r={r:.0}"),
+            edges: h.boundary_edges,
+            added: h.vertices_added,
+            domain: None,
+            exemplars: None,
+            stages,
+            total: out.report.seconds,
+            note,
+        });
         fit.push((n as f64, t.elapsed().as_secs_f64()));
         eprintln!("smooth n={n} done in {:.1} s", t.elapsed().as_secs_f64());
     }
@@ -247,7 +316,11 @@ fn main() {
     // Domain ≈ 20·r² vertices when the ring holds ~4.5× the hole's area (offset ≈ 1.35·r, at
     // least 2·(window − 1) = 20 edges).
     let bumps = |x: f64, y: f64| (std::f64::consts::TAU * x / 10.0).cos() * (std::f64::consts::TAU * y / 10.0).cos();
-    let domains: &[f64] = if args.quick { &[2e3, 5e3, 1e4] } else { &[2e3, 5e3, 1e4, 2e4, 5e4, 1e5, 2e5] };
+    let domains: &[f64] = if args.quick {
+        &[2e3, 5e3, 1e4]
+    } else {
+        &[2e3, 5e3, 1e4, 2e4, 5e4, 1e5, 2e5]
+    };
     let mut fast_rows = Vec::new();
     let mut exact_rows = Vec::new();
     let mut fast_fit: Vec<(f64, f64)> = Vec::new();
@@ -260,8 +333,16 @@ fn main() {
         let label = format!("r={r:.0}");
         if let Some(p) = predict(&fast_fit, d) {
             if p > left(&t_start) - 30.0 {
-                fast_rows.push(Row { label: label.clone(), edges: 0, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
-                    note: format!("skipped: predicted {p:.0} s > budget left") });
+                fast_rows.push(Row {
+                    label: label.clone(),
+                    edges: 0,
+                    added: 0,
+                    domain: None,
+                    exemplars: None,
+                    stages: vec![],
+                    total: 0.0,
+                    note: format!("skipped: predicted {p:.0} s > budget left"),
+                });
                 continue;
             }
         }
@@ -273,16 +354,32 @@ fn main() {
         for search in [Search::Fast, Search::Exact] {
             let exact = search == Search::Exact;
             if exact && !exact_on {
-                exact_rows.push(Row { label: label.clone(), edges: 0, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
-                    note: "skipped: a smaller size reached the exact limit".into() });
+                exact_rows.push(Row {
+                    label: label.clone(),
+                    edges: 0,
+                    added: 0,
+                    domain: None,
+                    exemplars: None,
+                    stages: vec![],
+                    total: 0.0,
+                    note: "skipped: a smaller size reached the exact limit".into(),
+                });
                 continue;
             }
             if exact {
                 if let Some(p) = predict(&exact_fit, d) {
                     if p > args.exact_limit || p > left(&t_start) - 30.0 {
                         exact_on = false;
-                        exact_rows.push(Row { label: label.clone(), edges: 0, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
-                            note: format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit) });
+                        exact_rows.push(Row {
+                            label: label.clone(),
+                            edges: 0,
+                            added: 0,
+                            domain: None,
+                            exemplars: None,
+                            stages: vec![],
+                            total: 0.0,
+                            note: format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit),
+                        });
                         continue;
                     }
                 }
@@ -298,7 +395,11 @@ fn main() {
                     let h = &out.report.holes[0];
                     let stages: Vec<f64> = RELIEF_STAGES.iter().map(|s| stage(&out, s)).collect();
                     let dom = domain_estimate(&prep, &out);
-                    let mut note = format!("mesh {} v, gen {gen_s:.1} s, offset {:.1}", prep.mesh.positions.len(), h.offset_radius.unwrap_or(f64::NAN));
+                    let mut note = format!(
+                        "mesh {} v, gen {gen_s:.1} s, offset {:.1}",
+                        prep.mesh.positions.len(),
+                        h.offset_radius.unwrap_or(f64::NAN)
+                    );
                     if !h.relief {
                         note += "; NO RELIEF (smooth fallback)";
                     }
@@ -306,28 +407,58 @@ fn main() {
                         note += &format!("; {w}");
                     }
                     let x = dom.map_or(d, |v| v as f64);
-                    if exact { exact_fit.push((x, wall)) } else { fast_fit.push((x, wall)) }
-                    rows_ref.push(Row { label: label.clone(), edges: h.boundary_edges, added: h.vertices_added, domain: dom,
-                        exemplars: h.exemplars, stages, total: out.report.seconds, note });
+                    if exact {
+                        exact_fit.push((x, wall))
+                    } else {
+                        fast_fit.push((x, wall))
+                    }
+                    rows_ref.push(Row {
+                        label: label.clone(),
+                        edges: h.boundary_edges,
+                        added: h.vertices_added,
+                        domain: dom,
+                        exemplars: h.exemplars,
+                        stages,
+                        total: out.report.seconds,
+                        note,
+                    });
                 }
                 Err(e) => {
                     if exact {
                         exact_on = false;
                     }
-                    rows_ref.push(Row { label: label.clone(), edges: 0, added: 0, domain: None, exemplars: None, stages: vec![], total: 0.0,
-                        note: format!("{e} after {wall:.1} s (limit {limit:.0} s)") });
+                    rows_ref.push(Row {
+                        label: label.clone(),
+                        edges: 0,
+                        added: 0,
+                        domain: None,
+                        exemplars: None,
+                        stages: vec![],
+                        total: 0.0,
+                        note: format!("{e} after {wall:.1} s (limit {limit:.0} s)"),
+                    });
                 }
             }
             eprintln!("relief {search:?} domain≈{d} done in {wall:.1} s");
         }
     }
     let dom_size = |r: &Row| r.domain.map(|d| d as f64);
-    print_table("relief mode, search fast, bumpy lattice (period 10, amplitude 1)", &RELIEF_STAGES, &fast_rows, true);
+    print_table(
+        "relief mode, search fast, bumpy lattice (period 10, amplitude 1)",
+        &RELIEF_STAGES,
+        &fast_rows,
+        true,
+    );
     println!();
     exponents("relief fast", &fast_rows, dom_size, "domain_vertices");
     exponents("relief fast", &fast_rows, |r| Some(r.edges as f64), "boundary_edges");
     stage_exponents(&fast_rows, &RELIEF_STAGES, dom_size, "domain_vertices");
-    print_table(&format!("relief mode, search exact (runs limited to {} s)", args.exact_limit), &RELIEF_STAGES, &exact_rows, true);
+    print_table(
+        &format!("relief mode, search exact (runs limited to {} s)", args.exact_limit),
+        &RELIEF_STAGES,
+        &exact_rows,
+        true,
+    );
     println!();
     exponents("relief exact", &exact_rows, dom_size, "domain_vertices");
     exponents("relief exact", &exact_rows, |r| Some(r.edges as f64), "boundary_edges");
@@ -348,10 +479,23 @@ fn main() {
             for w in &h.warnings {
                 note += &format!("; {w}");
             }
-            srows.push(Row { label: "icosphere R60 hole r12".into(), edges: h.boundary_edges, added: h.vertices_added,
-                domain: None, exemplars: h.exemplars, stages, total: out.report.seconds, note });
+            srows.push(Row {
+                label: "icosphere R60 hole r12".into(),
+                edges: h.boundary_edges,
+                added: h.vertices_added,
+                domain: None,
+                exemplars: h.exemplars,
+                stages,
+                total: out.report.seconds,
+                note,
+            });
         }
-        print_table("sphere sanity (icosphere, 6 subdivisions, smooth then relief)", &RELIEF_STAGES, &srows, true);
+        print_table(
+            "sphere sanity (icosphere, 6 subdivisions, smooth then relief)",
+            &RELIEF_STAGES,
+            &srows,
+            true,
+        );
     }
     println!("\nwall time of the whole benchmark: {:.1} s", t_start.elapsed().as_secs_f64());
 }

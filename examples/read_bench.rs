@@ -56,7 +56,9 @@ fn child(path: &Path, generic: bool) {
         io::read_path(path, &ReadLimits::default()).expect("read")
     };
     let secs = t.elapsed().as_secs_f64();
-    let mesh_bytes = mesh.positions.capacity() * 24 + mesh.faces.capacity() * 12 + mesh.vertex_props.iter().map(|p| p.values.capacity() * 8).sum::<usize>();
+    let mesh_bytes = mesh.positions.capacity() * 24
+        + mesh.faces.capacity() * 12
+        + mesh.vertex_props.iter().map(|p| p.values.capacity() * 8).sum::<usize>();
     println!(
         "{} {} {} {} {} {}",
         secs,
@@ -79,9 +81,18 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("meshmend-read-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let mesh = generate(707); // 2·707² = 999,698 triangles, 501,264 vertices
-    println!("mesh: {} vertices, {} triangles, {:.1} MiB in memory", mesh.positions.len(), mesh.faces.len(), (mesh.positions.len() * 24 + mesh.faces.len() * 12) as f64 / (1 << 20) as f64);
+    println!(
+        "mesh: {} vertices, {} triangles, {:.1} MiB in memory",
+        mesh.positions.len(),
+        mesh.faces.len(),
+        (mesh.positions.len() * 24 + mesh.faces.len() * 12) as f64 / (1 << 20) as f64
+    );
     let exe = std::env::current_exe().expect("exe");
-    for (name, enc) in [("binary_little_endian", PlyEncoding::BinaryLittleEndian), ("binary_big_endian", PlyEncoding::BinaryBigEndian), ("ascii", PlyEncoding::Ascii)] {
+    for (name, enc) in [
+        ("binary_little_endian", PlyEncoding::BinaryLittleEndian),
+        ("binary_big_endian", PlyEncoding::BinaryBigEndian),
+        ("ascii", PlyEncoding::Ascii),
+    ] {
         let path = dir.join(format!("{name}.ply"));
         let mut out = std::io::BufWriter::new(std::fs::File::create(&path).expect("create"));
         io::ply::write(&mesh, &mut out, enc).expect("write");
@@ -91,7 +102,10 @@ fn main() {
             let mut best = f64::MAX;
             let mut line = String::new();
             for _ in 0..runs {
-                let o = Command::new(&exe).args(["--child", path.to_str().expect("utf-8 path"), if g { "generic" } else { "fast" }]).output().expect("child");
+                let o = Command::new(&exe)
+                    .args(["--child", path.to_str().expect("utf-8 path"), if g { "generic" } else { "fast" }])
+                    .output()
+                    .expect("child");
                 let s = String::from_utf8_lossy(&o.stdout).trim().to_string();
                 let secs: f64 = s.split_whitespace().next().and_then(|v| v.parse().ok()).unwrap_or(f64::MAX);
                 if secs < best {

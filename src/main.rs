@@ -69,9 +69,23 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Holes { file, json } => cmd_holes(&file, json),
         Command::Convert { input, output, ascii } => cmd_convert(&input, &output, ascii),
-        Command::Fill { input, output, mode, params, report, quiet, intermediates } => {
-            cmd_fill(&input, &output, mode.as_deref(), params.as_deref(), report, quiet, intermediates.as_deref())
-        }
+        Command::Fill {
+            input,
+            output,
+            mode,
+            params,
+            report,
+            quiet,
+            intermediates,
+        } => cmd_fill(
+            &input,
+            &output,
+            mode.as_deref(),
+            params.as_deref(),
+            report,
+            quiet,
+            intermediates.as_deref(),
+        ),
         Command::Serve(args) => meshmend::service::serve(args),
     };
     match result {
@@ -102,7 +116,12 @@ fn cmd_holes(file: &PathBuf, json: bool) -> Result<(), String> {
         for w in &prepared.warnings {
             eprintln!("warning: {w}");
         }
-        println!("{} vertices, {} faces, {} boundary loop(s)", prepared.mesh.vertex_count(), prepared.mesh.face_count(), loops.len());
+        println!(
+            "{} vertices, {} faces, {} boundary loop(s)",
+            prepared.mesh.vertex_count(),
+            prepared.mesh.face_count(),
+            loops.len()
+        );
         println!("{:>5} {:>8} {:>12} {:>12}  kind", "loop", "edges", "perimeter", "area");
         for (i, l) in loops.iter().enumerate() {
             let kind = if l.outer { "outer" } else { "hole" };
@@ -114,7 +133,8 @@ fn cmd_holes(file: &PathBuf, json: bool) -> Result<(), String> {
 
 fn cmd_convert(input: &PathBuf, output: &PathBuf, ascii: bool) -> Result<(), String> {
     let mesh = io::read_path(input, &ReadLimits::default()).map_err(|e| format!("{}: {e}", input.display()))?;
-    let format = io::Format::from_path(output).ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?;
+    let format = io::Format::from_path(output)
+        .ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?;
     io::write_path(&mesh, output, format, &WriteOptions { binary: !ascii }).map_err(|e| format!("{}: {e}", output.display()))
 }
 
@@ -173,8 +193,7 @@ fn cmd_fill(
     } else {
         let b = indicatif::ProgressBar::new(1000);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} {msg:12} [{bar:40}] {percent:>3}% {elapsed}")
-                .expect("valid template"),
+            indicatif::ProgressStyle::with_template("{spinner} {msg:12} [{bar:40}] {percent:>3}% {elapsed}").expect("valid template"),
         );
         Some(b)
     };
@@ -184,8 +203,15 @@ fn cmd_fill(
         b.finish_and_clear();
     }
     let t_write = std::time::Instant::now();
-    io::write_path(&outcome.mesh, output, format, &WriteOptions { binary: params.output.binary })
-        .map_err(|e| format!("{}: {e}", output.display()))?;
+    io::write_path(
+        &outcome.mesh,
+        output,
+        format,
+        &WriteOptions {
+            binary: params.output.binary,
+        },
+    )
+    .map_err(|e| format!("{}: {e}", output.display()))?;
     let write_s = t_write.elapsed().as_secs_f64();
     if let Some(dir) = intermediates {
         write_intermediates(dir, &outcome.intermediates)?;
@@ -199,10 +225,16 @@ fn cmd_fill(
     }
     for h in &r.holes {
         let stages: Vec<String> = h.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();
-        let rim = h.rim.as_ref().map_or(String::new(), |r| format!("; rim {:.1}° (surroundings {:.1}°)", r.rim_deg, r.surroundings_deg));
+        let rim = h.rim.as_ref().map_or(String::new(), |r| {
+            format!("; rim {:.1}° (surroundings {:.1}°)", r.rim_deg, r.surroundings_deg)
+        });
         eprintln!(
             "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}{rim}",
-            h.loop_index, h.boundary_edges, h.vertices_added, h.faces_added, stages.join(", ")
+            h.loop_index,
+            h.boundary_edges,
+            h.vertices_added,
+            h.faces_added,
+            stages.join(", ")
         );
         for w in &h.warnings {
             eprintln!("  warning: {w}");
@@ -239,7 +271,11 @@ fn write_intermediates(dir: &std::path::Path, items: &[(usize, meshmend::fill::r
         let channel = |name: &str, f: &dyn Fn(f64) -> f64| VertexProperty {
             name: name.into(),
             kind: ScalarKind::U8,
-            values: d.relief.iter().map(|r| (f(r.y / scale) * 255.0).round().clamp(0.0, 255.0)).collect(),
+            values: d
+                .relief
+                .iter()
+                .map(|r| (f(r.y / scale) * 255.0).round().clamp(0.0, 255.0))
+                .collect(),
         };
         colored.vertex_props = vec![
             channel("red", &|t| 0.5 + 0.5 * t.max(0.0)),

@@ -4,8 +4,8 @@
 use meshmend::fill::params::{Mode, Search};
 use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
 use meshmend::mesh::generate::{cut_hole, triangular_lattice};
-use meshmend::mesh::topology::Topology;
 use meshmend::mesh::holes::boundary_loops;
+use meshmend::mesh::topology::Topology;
 use meshmend::mesh::validate::prepare;
 use meshmend::mesh::{Mesh, Vec3};
 
@@ -16,7 +16,11 @@ const HOLE_RADIUS: f64 = 11.0;
 fn domes(x: f64, y: f64) -> f64 {
     let (px, py) = ((x / 10.0).fract() - 0.5, (y / 10.0).fract() - 0.5);
     let d = (px * px + py * py).sqrt() * 10.0;
-    if d < 4.0 { 0.5 * (1.0 + (std::f64::consts::PI * d / 4.0).cos()) } else { 0.0 }
+    if d < 4.0 {
+        0.5 * (1.0 + (std::f64::consts::PI * d / 4.0).cos())
+    } else {
+        0.0
+    }
 }
 
 /// Parallel ridges along y, period 9, height 1.
@@ -34,7 +38,14 @@ fn surface(h: fn(f64, f64) -> f64) -> (Mesh, Mesh) {
 }
 
 fn fill(input: &Mesh, mode: Mode, search: Search) -> FillOutcome {
-    fill_with(input, &FillParams { mode, search, ..FillParams::default() })
+    fill_with(
+        input,
+        &FillParams {
+            mode,
+            search,
+            ..FillParams::default()
+        },
+    )
 }
 
 fn fill_with(input: &Mesh, params: &FillParams) -> FillOutcome {
@@ -91,7 +102,10 @@ fn check_pattern(h: fn(f64, f64) -> f64, name: &str) {
         // the rim is no kink against the surface around it, and where it stays much smoother
         // than the surroundings, the sharpening gave it the whole withheld copy
         let rim = relief.report.holes[0].rim.clone().expect("relief mode reports the rim");
-        eprintln!("{name} {search:?}: rim {:.1}° against the surroundings' {:.1}° (sharpened {:.2}, {} faired)", rim.rim_deg, rim.surroundings_deg, rim.sharpened, rim.faired_edges);
+        eprintln!(
+            "{name} {search:?}: rim {:.1}° against the surroundings' {:.1}° (sharpened {:.2}, {} faired)",
+            rim.rim_deg, rim.surroundings_deg, rim.sharpened, rim.faired_edges
+        );
         assert!(
             rim.rim_deg <= 1.1 * rim.surroundings_deg && (rim.sharpened == 1.0 || rim.rim_deg >= 0.8 * rim.surroundings_deg),
             "{name} {search:?}: rim {:.1}° against the surroundings' {:.1}°",
@@ -104,7 +118,10 @@ fn check_pattern(h: fn(f64, f64) -> f64, name: &str) {
             (rms - truth_rms).abs() <= 0.25 * truth_rms,
             "{name} {search:?}: relief RMS {rms:.3} vs truth {truth_rms:.3}"
         );
-        assert!(corr > s_corr, "{name} {search:?}: correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
+        assert!(
+            corr > s_corr,
+            "{name} {search:?}: correlation {corr:.3} not above the smooth fill's {s_corr:.3}"
+        );
     }
 }
 
@@ -150,18 +167,43 @@ fn synthesis_options_continue_the_domes() {
     let smooth = fill(&input, Mode::Smooth, Search::Fast);
     let (_, _, s_corr) = relief_stats(&input, &smooth.mesh, domes);
     let options = [
-        FillParams { order: Order::Context, ..FillParams::default() },
-        FillParams { signature: Signature { histogram: 0.0, ..Signature::default() }, ..FillParams::default() },
-        FillParams { copy_heights: false, height_match: false, ..FillParams::default() },
-        FillParams { copy_heights: false, ..FillParams::default() },
-        FillParams { loop_relief: meshmend::fill::params::LoopRelief::Synthesized, ..FillParams::default() },
+        FillParams {
+            order: Order::Context,
+            ..FillParams::default()
+        },
+        FillParams {
+            signature: Signature {
+                histogram: 0.0,
+                ..Signature::default()
+            },
+            ..FillParams::default()
+        },
+        FillParams {
+            copy_heights: false,
+            height_match: false,
+            ..FillParams::default()
+        },
+        FillParams {
+            copy_heights: false,
+            ..FillParams::default()
+        },
+        FillParams {
+            loop_relief: meshmend::fill::params::LoopRelief::Synthesized,
+            ..FillParams::default()
+        },
     ];
     for params in options {
         let out = fill_with(&input, &params);
         check_closed_and_untouched(&input, &out.mesh);
         let (rms, truth_rms, corr) = relief_stats(&input, &out.mesh, domes);
-        eprintln!("order {:?}, histogram {}, copy {}, match {}, loop {:?}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})", params.order, params.signature.histogram, params.copy_heights, params.height_match, params.loop_relief);
-        assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
+        eprintln!(
+            "order {:?}, histogram {}, copy {}, match {}, loop {:?}: rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})",
+            params.order, params.signature.histogram, params.copy_heights, params.height_match, params.loop_relief
+        );
+        assert!(
+            (rms - truth_rms).abs() <= 0.25 * truth_rms,
+            "relief RMS {rms:.3} vs truth {truth_rms:.3}"
+        );
         assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
     }
 }
@@ -187,8 +229,22 @@ fn progress_names_each_stage_of_a_hole() {
     fill_holes(&prepared, &FillParams::default(), &ctl).expect("fill succeeds");
     let seen = ctl.0.into_inner().unwrap();
     let expected = [
-        "select", "triangulate", "refine", "fair", "offset", "smooth", "laplacian", "parameterize", "synthesize",
-        "highpass", "reconstruct", "heights", "relax", "seam", "coarse_fill", "assemble",
+        "select",
+        "triangulate",
+        "refine",
+        "fair",
+        "offset",
+        "smooth",
+        "laplacian",
+        "parameterize",
+        "synthesize",
+        "highpass",
+        "reconstruct",
+        "heights",
+        "relax",
+        "seam",
+        "coarse_fill",
+        "assemble",
     ];
     assert_eq!(seen, expected);
 }
@@ -207,10 +263,16 @@ fn large_hole_fast_search_continues_the_domes() {
     let relief = fill(&input, Mode::Relief, Search::Fast);
     check_closed_and_untouched(&input, &relief.mesh);
     let exemplars = relief.report.holes[0].exemplars.expect("relief ran");
-    assert!(exemplars > 4096, "the hole needs more exemplars than the exact ring reads, got {exemplars}");
+    assert!(
+        exemplars > 4096,
+        "the hole needs more exemplars than the exact ring reads, got {exemplars}"
+    );
     let (_, _, s_corr) = relief_stats_around(&input, &smooth.mesh, domes, center, radius);
     let (rms, truth_rms, corr) = relief_stats_around(&input, &relief.mesh, domes, center, radius);
     eprintln!("large hole: {exemplars} exemplars, rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})");
-    assert!((rms - truth_rms).abs() <= 0.25 * truth_rms, "relief RMS {rms:.3} vs truth {truth_rms:.3}");
+    assert!(
+        (rms - truth_rms).abs() <= 0.25 * truth_rms,
+        "relief RMS {rms:.3} vs truth {truth_rms:.3}"
+    );
     assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
 }

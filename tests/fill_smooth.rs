@@ -11,7 +11,10 @@ use meshmend::mesh::validate::prepare;
 use meshmend::mesh::{Mesh, Vec3};
 
 fn smooth() -> FillParams {
-    FillParams { mode: Mode::Smooth, ..FillParams::default() }
+    FillParams {
+        mode: Mode::Smooth,
+        ..FillParams::default()
+    }
 }
 
 fn fill(mesh: &Mesh, params: &FillParams) -> FillOutcome {
@@ -100,10 +103,18 @@ fn sphere_hole_fills_near_the_sphere() {
 fn three_vertex_loop_gets_one_triangle() {
     // a tetrahedron missing one face
     let m = Mesh::new(
-        vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0), Vec3::new(0.0, 0.0, 1.0)],
+        vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ],
         vec![[0, 2, 1], [0, 1, 3], [1, 2, 3]],
     );
-    let params = FillParams { holes: HoleSelection::Loops(vec![0]), ..smooth() };
+    let params = FillParams {
+        holes: HoleSelection::Loops(vec![0]),
+        ..smooth()
+    };
     let out = fill(&m, &params);
     check_invariants(&m, &out.mesh, 0);
     assert_eq!(out.mesh.faces.len(), 4);
@@ -184,9 +195,19 @@ fn narrow_hole_with_bridging_edges_fills_manifold() {
         .collect();
     let input = compact(&grid, faces);
     for mode in [Mode::Smooth, Mode::Relief] {
-        let out = fill(&input, &FillParams { mode, ..FillParams::default() });
+        let out = fill(
+            &input,
+            &FillParams {
+                mode,
+                ..FillParams::default()
+            },
+        );
         check_invariants(&input, &out.mesh, 1);
-        assert!(out.report.holes[0].warnings.iter().any(|w| w.contains("bridge")), "{:?}", out.report.holes[0].warnings);
+        assert!(
+            out.report.holes[0].warnings.iter().any(|w| w.contains("bridge")),
+            "{:?}",
+            out.report.holes[0].warnings
+        );
     }
 }
 
@@ -217,7 +238,14 @@ fn zero_width_crack_longer_than_the_dynamic_program_fills() {
     }
     let input = m;
     for mode in [Mode::Smooth, Mode::Relief] {
-        let out = fill(&input, &FillParams { mode, holes: HoleSelection::MaxBoundaryEdges(1000), ..FillParams::default() });
+        let out = fill(
+            &input,
+            &FillParams {
+                mode,
+                holes: HoleSelection::MaxBoundaryEdges(1000),
+                ..FillParams::default()
+            },
+        );
         assert!(out.report.failed.is_empty(), "{:?}", out.report.failed);
         check_invariants(&input, &out.mesh, 1);
     }
@@ -241,7 +269,11 @@ fn cancel_during_a_hole_stops_the_smooth_fill() {
     // two checks pass (before the holes, before this hole); the third is inside the hole
     let ctl = CancelAfter(AtomicUsize::new(0), 2);
     let result = fill_holes(&prepared, &smooth(), &ctl);
-    assert!(matches!(result, Err(FillError::Canceled)), "{:?}", result.map(|o| o.report.holes.len()));
+    assert!(
+        matches!(result, Err(FillError::Canceled)),
+        "{:?}",
+        result.map(|o| o.report.holes.len())
+    );
     assert!(ctl.0.load(Ordering::Relaxed) > 2, "the hole's own stages checked for cancel");
 }
 
@@ -271,7 +303,13 @@ fn curvature_fairing_follows_a_cylinder_closer_than_tangent_fairing() {
     let r = 15.0;
     let input = cut_hole(&cylinder(r), Vec3::new(0.0, 0.0, r), 7.0);
     let tangent = fill(&input, &smooth());
-    let curvature = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    let curvature = fill(
+        &input,
+        &FillParams {
+            fairing_continuity: 2,
+            ..smooth()
+        },
+    );
     for out in [&tangent, &curvature] {
         check_invariants(&input, &out.mesh, 1);
     }
@@ -287,14 +325,26 @@ fn curvature_fairing_follows_a_cylinder_closer_than_tangent_fairing() {
 fn curvature_fairing_keeps_a_plane_flat_and_a_sphere_round() {
     let plane = triangular_lattice(40.0, 40.0, 1.0);
     let input = cut_hole(&plane, Vec3::new(20.3, 19.7, 0.0), 8.0);
-    let out = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    let out = fill(
+        &input,
+        &FillParams {
+            fairing_continuity: 2,
+            ..smooth()
+        },
+    );
     check_invariants(&input, &out.mesh, 1);
     for p in &out.mesh.positions[input.positions.len()..] {
         assert!(p.z.abs() < 1e-9, "fill leaves the plane: z = {}", p.z);
     }
     let r = 10.0;
     let input = cut_hole(&icosphere(r, 4), Vec3::new(0.0, 0.0, r), 3.5);
-    let out = fill(&input, &FillParams { fairing_continuity: 2, ..smooth() });
+    let out = fill(
+        &input,
+        &FillParams {
+            fairing_continuity: 2,
+            ..smooth()
+        },
+    );
     check_invariants(&input, &out.mesh, 0);
     for p in &out.mesh.positions[input.positions.len()..] {
         let err = (p.norm() - r).abs() / r;
@@ -308,7 +358,12 @@ fn fairing_continuity_outside_one_and_two_is_rejected() {
         let e = FillParams::from_json(&format!(r#"{{"fairing_continuity": {bad}}}"#)).expect_err("rejected");
         assert_eq!(e.field, "fairing_continuity", "{e}");
     }
-    assert_eq!(FillParams::from_json(r#"{"fairing_continuity": 2}"#).expect("accepted").fairing_continuity, 2);
+    assert_eq!(
+        FillParams::from_json(r#"{"fairing_continuity": 2}"#)
+            .expect("accepted")
+            .fairing_continuity,
+        2
+    );
 }
 
 /// A hole of radius `hole` at the apex of the cylinder of radius `r` (lattice edge `edge`):
@@ -322,8 +377,16 @@ fn cylinder_hole(r: f64, edge: f64, hole: f64, min_edges: usize) -> (Mesh, impl 
     let l = loops.into_iter().min_by(|a, b| a.area.total_cmp(&b.area)).expect("the hole's loop");
     assert!(l.boundary_edges > min_edges, "loop of {} edges", l.boundary_edges);
     let fill_loop = move |params: &SmoothFillParams| {
-        let patch = smooth_fill(&prepared.mesh.positions, &prepared.topology, &l.vertices, &l.half_edges, params, &|| false, &|_| {})
-            .expect("fill");
+        let patch = smooth_fill(
+            &prepared.mesh.positions,
+            &prepared.topology,
+            &l.vertices,
+            &l.half_edges,
+            params,
+            &|| false,
+            &|_| {},
+        )
+        .expect("fill");
         let rms = (patch.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / patch.new_positions.len() as f64).sqrt();
         (rms, patch.warnings)
     };
@@ -344,8 +407,14 @@ fn tangent_fill_of_a_long_cylinder_loop_keeps_to_the_cylinder() {
     // A flat patch over the hole would sit up to r − √(r² − hole²) = 3.8 under the cylinder.
     let sag = r - (r * r - hole * hole).sqrt();
     // Measured: 0.045 against the relief layout's 0.100.
-    assert!(rms < 0.6 * rms_relief_layout, "RMS off the cylinder {rms:.4}, relief layout {rms_relief_layout:.4}");
-    assert!(rms < 0.015 * sag, "RMS off the cylinder {rms:.4} against a flat patch's sag {sag:.3}");
+    assert!(
+        rms < 0.6 * rms_relief_layout,
+        "RMS off the cylinder {rms:.4}, relief layout {rms_relief_layout:.4}"
+    );
+    assert!(
+        rms < 0.015 * sag,
+        "RMS off the cylinder {rms:.4} against a flat patch's sag {sag:.3}"
+    );
 }
 
 #[test]
@@ -356,7 +425,10 @@ fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
     let (_, fill_loop) = cylinder_hole(r, 0.25, hole, 256);
     let rms_with = |curved_chords: bool| {
         let params = SmoothFillParams {
-            triangulate: TriangulateParams { curved_chords, ..TriangulateParams::default() },
+            triangulate: TriangulateParams {
+                curved_chords,
+                ..TriangulateParams::default()
+            },
             ..SmoothFillParams::default()
         };
         let (rms, warnings) = fill_loop(&params);
@@ -366,6 +438,12 @@ fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
     let (curved, straight) = (rms_with(true), rms_with(false));
     // Measured: 0.127 against 0.208. A flat patch would sit up to r − √(r² − hole²) = 6 under.
     let sag = r - (r * r - hole * hole).sqrt();
-    assert!(curved < 0.75 * straight, "RMS off the cylinder: curved chords {curved:.4}, straight {straight:.4}");
-    assert!(curved < 0.03 * sag, "RMS off the cylinder {curved:.4} against a flat patch's sag {sag:.2}");
+    assert!(
+        curved < 0.75 * straight,
+        "RMS off the cylinder: curved chords {curved:.4}, straight {straight:.4}"
+    );
+    assert!(
+        curved < 0.03 * sag,
+        "RMS off the cylinder {curved:.4} against a flat patch's sag {sag:.2}"
+    );
 }

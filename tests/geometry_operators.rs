@@ -3,20 +3,15 @@
 
 use std::f64::consts::PI;
 
-use meshmend::geometry::laplacian::{
-    cotan_dirichlet_system, cotan_weights, laplacian_coordinates, uniform_laplacian_coordinates,
-    vertex_areas,
-};
-use meshmend::geometry::frames::{
-    jacobian_in_frame, jacobian_world_to_uv, tangent_frames, vertex_normals,
-};
+use meshmend::geometry::frames::{jacobian_in_frame, jacobian_world_to_uv, tangent_frames, vertex_normals};
 use meshmend::geometry::geodesic::{dijkstra, dijkstra_reached};
-use meshmend::geometry::parameterize::{
-    ParamError, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats,
+use meshmend::geometry::laplacian::{
+    cotan_dirichlet_system, cotan_weights, laplacian_coordinates, uniform_laplacian_coordinates, vertex_areas,
 };
+use meshmend::geometry::parameterize::{ParamError, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats};
 use meshmend::geometry::sparse::{SolveError, SpdSolver, lu_solve};
-use meshmend::mesh::topology::Topology;
 use meshmend::mesh::Vec3;
+use meshmend::mesh::topology::Topology;
 
 // ---------------------------------------------------------------------------------------------
 // Mesh generators
@@ -134,7 +129,10 @@ fn icosphere(subdiv: usize, r: f64) -> TestMesh {
         }
         faces = nf;
     }
-    TestMesh { positions: p.into_iter().map(|v| v * r).collect(), faces }
+    TestMesh {
+        positions: p.into_iter().map(|v| v * r).collect(),
+        faces,
+    }
 }
 
 /// Keeps the faces whose three vertices satisfy `keep`, reindexing vertices.
@@ -276,7 +274,10 @@ fn sphere_laplacian_is_two_over_r_times_normal() {
     mean_rel /= d.len() as f64;
     assert!(mean_rel < 0.01, "mean relative error {mean_rel}");
     assert!(max_rel < 0.01, "max relative error at valence-6 vertices {max_rel}");
-    assert!(max_rel_irregular < 0.2, "max relative error at valence-5 vertices {max_rel_irregular}");
+    assert!(
+        max_rel_irregular < 0.2,
+        "max relative error at valence-5 vertices {max_rel_irregular}"
+    );
     // areas sum to the surface area, ≈ 4πr²
     let total: f64 = vertex_areas(&m.positions, &topo).iter().sum();
     assert!((total / (4.0 * PI * r * r) - 1.0).abs() < 0.01);
@@ -292,8 +293,8 @@ fn degenerate_triangles_are_guarded_not_fatal() {
         Vec3::new(0.0, 0.0, 0.0),
         Vec3::new(1.0, 0.0, 0.0),
         Vec3::new(0.5, 1.0, 0.0),
-        Vec3::new(0.5, 0.0, 0.0),        // on edge 0–1: triangle (0, 3, 1) below is zero-area
-        Vec3::new(0.5, -1e-9, 0.0),      // sliver
+        Vec3::new(0.5, 0.0, 0.0),   // on edge 0–1: triangle (0, 3, 1) below is zero-area
+        Vec3::new(0.5, -1e-9, 0.0), // sliver
     ];
     let faces = [[0, 1, 2], [1, 0, 3], [0, 4, 1]];
     // faces 1 and 2 both use edge 1→0 … build them as separate meshes
@@ -398,10 +399,16 @@ fn spd_solver_reports_non_spd_and_bad_input() {
     let e = SpdSolver::new(2, &[(0, 0, 1.0), (1, 0, 2.0), (1, 1, 1.0)]);
     assert!(matches!(e, Err(SolveError::NotPositiveDefinite { .. })), "{e:?}");
     // negative diagonal
-    assert!(matches!(SpdSolver::new(1, &[(0, 0, -1.0)]), Err(SolveError::NotPositiveDefinite { .. })));
+    assert!(matches!(
+        SpdSolver::new(1, &[(0, 0, -1.0)]),
+        Err(SolveError::NotPositiveDefinite { .. })
+    ));
     // bad index, NaN
     assert!(matches!(SpdSolver::new(2, &[(2, 0, 1.0)]), Err(SolveError::IndexOutOfRange { .. })));
-    assert!(matches!(SpdSolver::new(1, &[(0, 0, f64::NAN)]), Err(SolveError::NonFiniteEntry { .. })));
+    assert!(matches!(
+        SpdSolver::new(1, &[(0, 0, f64::NAN)]),
+        Err(SolveError::NonFiniteEntry { .. })
+    ));
     // empty column: structurally singular
     assert!(SpdSolver::new(2, &[(0, 0, 1.0)]).is_err());
 }
@@ -409,7 +416,15 @@ fn spd_solver_reports_non_spd_and_bad_input() {
 #[test]
 fn lu_solves_known_non_symmetric_system() {
     // A = [[4, 1, 0], [2, 5, 1], [0, 3, 6]], X = [[1, -1], [2, 0.5], [3, 2]]
-    let t = vec![(0, 0, 4.0), (0, 1, 1.0), (1, 0, 2.0), (1, 1, 5.0), (1, 2, 1.0), (2, 1, 3.0), (2, 2, 6.0)];
+    let t = vec![
+        (0, 0, 4.0),
+        (0, 1, 1.0),
+        (1, 0, 2.0),
+        (1, 1, 5.0),
+        (1, 2, 1.0),
+        (2, 1, 3.0),
+        (2, 2, 6.0),
+    ];
     let x = [[1.0, 2.0, 3.0], [-1.0, 0.5, 2.0]];
     let mut rhs = vec![0.0; 6];
     for c in 0..2 {
@@ -441,8 +456,7 @@ fn lu_solves_known_non_symmetric_system() {
 fn check_square_map(name: &str, m: &TestMesh) {
     let topo = m.topo();
     let outer = boundary_loop(&topo);
-    let (uv, stats) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer)
-        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let (uv, stats) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap_or_else(|e| panic!("{name}: {e}"));
     assert_eq!(stats.guarded, 0, "{name}");
     assert_eq!(flipped_triangles(&uv, &m.faces), 0, "{name}: flipped or degenerate triangles");
     let on_edge = |t: [f64; 2]| t.iter().any(|&c| c == 0.0 || c == 1.0);
@@ -518,8 +532,14 @@ fn mean_value_map_rejects_non_disks() {
     let topo = d.topo();
     let e = mean_value_unit_square(&d.positions, &topo, &[0, 1, 2, 3]);
     assert!(matches!(e, Err(ParamError::NotBoundaryEdge { .. })), "{e:?}");
-    assert!(matches!(mean_value_unit_square(&d.positions, &topo, &[1, 2]), Err(ParamError::LoopTooShort(2))));
-    assert!(matches!(mean_value_unit_square(&d.positions, &topo, &[1, 2, 999]), Err(ParamError::VertexOutOfRange(999))));
+    assert!(matches!(
+        mean_value_unit_square(&d.positions, &topo, &[1, 2]),
+        Err(ParamError::LoopTooShort(2))
+    ));
+    assert!(matches!(
+        mean_value_unit_square(&d.positions, &topo, &[1, 2, 999]),
+        Err(ParamError::VertexOutOfRange(999))
+    ));
     // a closed sphere has no boundary to map
     let s = icosphere(1, 1.0);
     let topo = s.topo();
@@ -607,7 +627,11 @@ fn dijkstra_on_a_grid_matches_the_grid_metric() {
         // directions available: (1,0), (0,1), (1,1)
         let octile = dx.max(dy) + (2f64.sqrt() - 1.0) * dx.min(dy);
         assert!(d[v] >= e - 1e-12, "vertex {v}: {} < {e}", d[v]);
-        assert!(d[v] <= octile + 1e-9 && d[v] <= 1.0824 * e + 1e-9, "vertex {v}: {} vs {octile}", d[v]);
+        assert!(
+            d[v] <= octile + 1e-9 && d[v] <= 1.0824 * e + 1e-9,
+            "vertex {v}: {} vs {octile}",
+            d[v]
+        );
         assert!((d[v] - octile).abs() < 1e-9, "here the octile metric is exact");
     }
     // max_distance: reached vertices are exact, the others infinite

@@ -31,7 +31,10 @@ async fn shared_services(test: &str) -> Option<(Db, String, String)> {
 fn replica_env(db: &Db, endpoint: &str, bucket: &str, extra: &[(&str, &str)]) -> Vec<(String, String)> {
     let mut env = s3_env(endpoint, &format!("s3://{bucket}/meshmend"));
     env.push(("MESHMEND_DATABASE_URL".into(), db.url().unwrap()));
-    env.push(("MESHMEND_API_KEYS".into(), format!("portal:{PORTAL},lab-service:{LAB},admin:{ADMIN}")));
+    env.push((
+        "MESHMEND_API_KEYS".into(),
+        format!("portal:{PORTAL},lab-service:{LAB},admin:{ADMIN}"),
+    ));
     for (k, v) in extra {
         env.push((k.to_string(), v.to_string()));
     }
@@ -58,7 +61,11 @@ fn small_mesh() -> Vec<u8> {
 /// job.
 #[test]
 fn two_replicas_share_one_queue_and_one_store() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let Some((db, endpoint, bucket)) = rt.block_on(shared_services("two_replicas_share_one_queue_and_one_store")) else {
         return;
     };
@@ -72,7 +79,10 @@ fn two_replicas_share_one_queue_and_one_store() {
         // Auth holds on both replicas.
         for r in &replicas {
             r.get("/v1/jobs").await.assert_problem(401, "unauthorized");
-            r.with_token("wrong-token-0123456789").get("/v1/jobs").await.assert_problem(401, "unauthorized");
+            r.with_token("wrong-token-0123456789")
+                .get("/v1/jobs")
+                .await
+                .assert_problem(401, "unauthorized");
         }
         let body = small_mesh();
         let mut tasks = Vec::new();
@@ -113,7 +123,10 @@ fn two_replicas_share_one_queue_and_one_store() {
             first_bytes.insert(id.clone(), got.swap_remove(0));
             // The other tenant does not see it, on either replica.
             for r in &replicas {
-                r.with_token(other).get(&format!("/v1/jobs/{id}")).await.assert_problem(404, "not-found");
+                r.with_token(other)
+                    .get(&format!("/v1/jobs/{id}"))
+                    .await
+                    .assert_problem(404, "not-found");
             }
         }
         // Both replicas worked, and the successes add up to exactly one per job.
@@ -134,10 +147,16 @@ fn two_replicas_share_one_queue_and_one_store() {
 
         // An idempotent retry that lands on the other replica returns the first job.
         let key = [("idempotency-key", "portal-upload-7")];
-        let first = anon_a.with_token(PORTAL).submit_with(body.clone(), "k.ply", Some(SMOOTH), &key).await;
+        let first = anon_a
+            .with_token(PORTAL)
+            .submit_with(body.clone(), "k.ply", Some(SMOOTH), &key)
+            .await;
         assert_eq!(first.status, 202);
         let id = first.json()["id"].as_str().unwrap().to_string();
-        let again = anon_b.with_token(PORTAL).submit_with(body.clone(), "k.ply", Some(SMOOTH), &key).await;
+        let again = anon_b
+            .with_token(PORTAL)
+            .submit_with(body.clone(), "k.ply", Some(SMOOTH), &key)
+            .await;
         assert_eq!(again.status, 202);
         assert_eq!(again.json()["id"], id.as_str());
         assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
@@ -145,7 +164,11 @@ fn two_replicas_share_one_queue_and_one_store() {
         assert_eq!(j["state"], "succeeded");
         // Deleting on one replica deletes the shared files: the other answers 410.
         assert_eq!(anon_a.with_token(PORTAL).delete(&format!("/v1/jobs/{id}")).await.status, 200);
-        anon_b.with_token(PORTAL).get(&format!("/v1/jobs/{id}/result")).await.assert_problem(410, "result-gone");
+        anon_b
+            .with_token(PORTAL)
+            .get(&format!("/v1/jobs/{id}/result"))
+            .await
+            .assert_problem(410, "result-gone");
         for r in &replicas {
             r.assert_no_5xx();
         }
@@ -157,7 +180,11 @@ fn two_replicas_share_one_queue_and_one_store() {
 /// the lease expires, and its worker finishes it (attempt 2); the result is readable.
 #[test]
 fn killed_replica_job_is_finished_by_the_other() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let Some((db, endpoint, bucket)) = rt.block_on(shared_services("killed_replica_job_is_finished_by_the_other")) else {
         return;
     };
@@ -167,13 +194,19 @@ fn killed_replica_job_is_finished_by_the_other() {
     let b = ChildServer::start_env(dbb.path(), &replica_env(&db, &endpoint, &bucket, &extra));
     let (api_a, api_b) = (Api::new(&a.base), Api::new(&b.base));
     let (id, a_runs_it) = rt.block_on(async {
-        let r = api_a.with_token(LAB).submit(to_ply(&grid_with_holes(24, &[(4, 4, 3)])), "x.ply", Some(SMOOTH)).await;
+        let r = api_a
+            .with_token(LAB)
+            .submit(to_ply(&grid_with_holes(24, &[(4, 4, 3)])), "x.ply", Some(SMOOTH))
+            .await;
         assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
         let id = r.json()["id"].as_str().unwrap().to_string();
         api_a.with_token(LAB).poll_until(&id, "running", |j| j["state"] == "running").await;
         // Which replica holds it? The one whose worker is busy.
         for _ in 0..600 {
-            let (ba, bb) = (metric(&api_a, "meshmend_worker_busy").await, metric(&api_b, "meshmend_worker_busy").await);
+            let (ba, bb) = (
+                metric(&api_a, "meshmend_worker_busy").await,
+                metric(&api_b, "meshmend_worker_busy").await,
+            );
             if ba + bb >= 1.0 {
                 return (id, ba >= 1.0);
             }
@@ -211,7 +244,11 @@ fn killed_replica_job_is_finished_by_the_other() {
 /// takeover's state and result.
 #[test]
 fn stalled_replica_cannot_overwrite_the_takeover() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let Some((db, endpoint, bucket)) = rt.block_on(shared_services("stalled_replica_cannot_overwrite_the_takeover")) else {
         return;
     };
@@ -221,18 +258,26 @@ fn stalled_replica_cannot_overwrite_the_takeover() {
     let b = ChildServer::start_env(dbb.path(), &replica_env(&db, &endpoint, &bucket, &extra));
     let (api_a, api_b) = (Api::new(&a.base), Api::new(&b.base));
     let signal = |pid: u32, sig: &str| {
-        let ok = std::process::Command::new("kill").args([sig, &pid.to_string()]).status().map(|s| s.success());
+        let ok = std::process::Command::new("kill")
+            .args([sig, &pid.to_string()])
+            .status()
+            .map(|s| s.success());
         assert!(matches!(ok, Ok(true)), "kill {sig} {pid}");
     };
     rt.block_on(async {
         let portal = api_a.with_token(PORTAL);
-        let r = portal.submit(to_ply(&grid_with_holes(24, &[(4, 4, 3)])), "s.ply", Some(SMOOTH)).await;
+        let r = portal
+            .submit(to_ply(&grid_with_holes(24, &[(4, 4, 3)])), "s.ply", Some(SMOOTH))
+            .await;
         assert_eq!(r.status, 202);
         let id = r.json()["id"].as_str().unwrap().to_string();
         portal.poll_until(&id, "running", |j| j["state"] == "running").await;
         let mut holder = None;
         for _ in 0..600 {
-            let (ba, bb) = (metric(&api_a, "meshmend_worker_busy").await, metric(&api_b, "meshmend_worker_busy").await);
+            let (ba, bb) = (
+                metric(&api_a, "meshmend_worker_busy").await,
+                metric(&api_b, "meshmend_worker_busy").await,
+            );
             if ba + bb >= 1.0 {
                 holder = Some(ba >= 1.0);
                 break;
@@ -240,8 +285,11 @@ fn stalled_replica_cannot_overwrite_the_takeover() {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
         let a_holds = holder.expect("no replica reports the running job");
-        let (stalled_pid, stalled, other) =
-            if a_holds { (a.child.id(), api_a.clone(), api_b.clone()) } else { (b.child.id(), api_b.clone(), api_a.clone()) };
+        let (stalled_pid, stalled, other) = if a_holds {
+            (a.child.id(), api_a.clone(), api_b.clone())
+        } else {
+            (b.child.id(), api_b.clone(), api_a.clone())
+        };
         signal(stalled_pid, "-STOP");
         let other_portal = other.with_token(PORTAL);
         let j = other_portal.wait_terminal(&id).await;
@@ -262,7 +310,11 @@ fn stalled_replica_cannot_overwrite_the_takeover() {
         }
         assert_eq!(seen, 1.0, "the stalled replica recorded its attempt as lost");
         let j2 = stalled.with_token(PORTAL).get(&format!("/v1/jobs/{id}")).await.json();
-        assert_eq!((j2["state"].as_str(), j2["attempt"].as_i64()), (Some("succeeded"), Some(2)), "{j2:#}");
+        assert_eq!(
+            (j2["state"].as_str(), j2["attempt"].as_i64()),
+            (Some("succeeded"), Some(2)),
+            "{j2:#}"
+        );
         assert_eq!(j2["result"], j["result"]);
         for api in [&stalled, &other] {
             let after = api.with_token(PORTAL).get(&format!("/v1/jobs/{id}/result")).await;
@@ -282,9 +334,13 @@ fn stalled_replica_cannot_overwrite_the_takeover() {
 async fn object_store_streams_big_files_both_ways() {
     use futures::StreamExt;
     use meshmend::service::blobs::{BlobError, BlobStore, ObjectBlobs};
-    let Some(endpoint) = s3_endpoint("object_store_streams_big_files_both_ways") else { return };
+    let Some(endpoint) = s3_endpoint("object_store_streams_big_files_both_ways") else {
+        return;
+    };
     if std::env::var_os("AWS_ACCESS_KEY_ID").is_none() {
-        eprintln!("object_store_streams_big_files_both_ways: skipped: AWS_ACCESS_KEY_ID is unset (scripts/ci-services.sh exports a dummy one)");
+        eprintln!(
+            "object_store_streams_big_files_both_ways: skipped: AWS_ACCESS_KEY_ID is unset (scripts/ci-services.sh exports a dummy one)"
+        );
         return;
     }
     let bucket = create_bucket(&endpoint).await;
@@ -319,7 +375,10 @@ async fn object_store_streams_big_files_both_ways() {
     assert!(matches!(store.local_path("jobs/nope/input.ply").await, Err(BlobError::NotFound(_))));
     assert!(matches!(store.open("jobs/../x").await, Err(BlobError::BadKey(_))));
     let listed = store.list_jobs().await.unwrap();
-    assert_eq!(listed.iter().map(|(id, _)| id.as_str()).collect::<Vec<_>>(), vec!["0190b1d2-0000-7000-8000-0000000000aa"]);
+    assert_eq!(
+        listed.iter().map(|(id, _)| id.as_str()).collect::<Vec<_>>(),
+        vec!["0190b1d2-0000-7000-8000-0000000000aa"]
+    );
     store.delete_prefix("jobs/0190b1d2-0000-7000-8000-0000000000aa/").await.unwrap();
     assert!(!store.exists(key).await.unwrap());
     store.delete_prefix("jobs/0190b1d2-0000-7000-8000-0000000000aa/").await.unwrap();
@@ -330,23 +389,37 @@ async fn object_store_streams_big_files_both_ways() {
 #[test]
 #[ignore]
 fn throughput_two_replicas_vs_one() {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let jobs: usize = std::env::var("MM_BENCH_JOBS").ok().and_then(|v| v.parse().ok()).unwrap_or(24);
     let workers = std::env::var("MM_BENCH_WORKERS").unwrap_or_else(|_| "1".into());
     // A grid of n × n cells with three holes (n = 120 by default: ~29k faces, a second or so
     // per job on this machine) so that the fill, not the HTTP round trips, dominates.
     let n: usize = std::env::var("MM_BENCH_GRID").ok().and_then(|v| v.parse().ok()).unwrap_or(120);
-    let mesh = to_ply(&grid_with_holes(n, &[(n / 10, n / 10, n / 12), (n / 2, n / 2, n / 10), (3 * n / 4, n / 5, n / 15)]));
+    let mesh = to_ply(&grid_with_holes(
+        n,
+        &[(n / 10, n / 10, n / 12), (n / 2, n / 2, n / 10), (3 * n / 4, n / 5, n / 15)],
+    ));
     let mut results = Vec::new();
     for replicas in [1usize, 2] {
-        let Some((db, endpoint, bucket)) = rt.block_on(shared_services("throughput_two_replicas_vs_one")) else { return };
+        let Some((db, endpoint, bucket)) = rt.block_on(shared_services("throughput_two_replicas_vs_one")) else {
+            return;
+        };
         let dirs: Vec<_> = (0..replicas).map(|_| tempfile::tempdir().unwrap()).collect();
         // Uploads are only sniffed at submission (the worker validates), so that the measure
         // is of the workers, not of the API's inline validation.
-        let extra =
-            [("MESHMEND_WORKERS", workers.as_str()), ("MESHMEND_LOG", "warn"), ("MESHMEND_INLINE_VALIDATION_BYTES", "0")];
-        let servers: Vec<_> =
-            dirs.iter().map(|d| ChildServer::start_env(d.path(), &replica_env(&db, &endpoint, &bucket, &extra))).collect();
+        let extra = [
+            ("MESHMEND_WORKERS", workers.as_str()),
+            ("MESHMEND_LOG", "warn"),
+            ("MESHMEND_INLINE_VALIDATION_BYTES", "0"),
+        ];
+        let servers: Vec<_> = dirs
+            .iter()
+            .map(|d| ChildServer::start_env(d.path(), &replica_env(&db, &endpoint, &bucket, &extra)))
+            .collect();
         let apis: Vec<Api> = servers.iter().map(|s| Api::new(&s.base).with_token(PORTAL)).collect();
         let secs = rt.block_on(async {
             let t0 = Instant::now();

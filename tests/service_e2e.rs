@@ -129,14 +129,24 @@ async fn submit_poll_download_fills_every_hole(db: Db) {
     assert_eq!(done["attempt"], 1);
     assert!(done["report"]["holes"].as_array().unwrap().len() == 2, "{done:#}");
     // the rim report is the relief mode's (the relief tests check its values)
-    assert!(done["report"]["holes"].as_array().unwrap().iter().all(|h| h.get("rim") == Some(&serde_json::Value::Null)), "{done:#}");
+    assert!(
+        done["report"]["holes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|h| h.get("rim") == Some(&serde_json::Value::Null)),
+        "{done:#}"
+    );
     assert!(done["timings"]["run_seconds"].as_f64().unwrap() >= 0.0);
     assert!(done["finished_at"].as_str().is_some());
     assert_eq!(done["result"]["format"], "ply");
 
     let r = api.get(&format!("/v1/jobs/{id}/result")).await;
     assert_eq!(r.status, 200);
-    assert_eq!(r.header("content-disposition").unwrap(), "attachment; filename=\"scan-01-filled.ply\"");
+    assert_eq!(
+        r.header("content-disposition").unwrap(),
+        "attachment; filename=\"scan-01-filled.ply\""
+    );
     let etag = r.header("etag").unwrap();
     check_filled(&r.body, Format::Ply, &mesh);
     let again = api.get_with(&format!("/v1/jobs/{id}/result"), &[("if-none-match", &etag)]).await;
@@ -180,7 +190,9 @@ async fn bad_uploads_get_their_problem(db: Db) {
     let r = api.submit(b"hello, this is not a mesh\n".to_vec(), "notes.ply", None).await;
     r.assert_problem(415, "unsupported-format");
     // Empty.
-    api.submit(Vec::new(), "empty.ply", None).await.assert_problem(415, "unsupported-format");
+    api.submit(Vec::new(), "empty.ply", None)
+        .await
+        .assert_problem(415, "unsupported-format");
     // Truncated: the header promises more vertices than the file holds.
     let cut = small[..small.len() / 2].to_vec();
     let p = api.submit(cut, "cut.ply", None).await.assert_problem(422, "invalid-mesh");
@@ -192,7 +204,9 @@ async fn bad_uploads_get_their_problem(db: Db) {
     let chunks = (0..32).map(|_| Ok::<_, std::io::Error>(bytes::Bytes::from(vec![b'#'; 64 * 1024])));
     let part = reqwest::multipart::Part::stream(reqwest::Body::wrap_stream(futures::stream::iter(chunks))).file_name("big.obj");
     let form = reqwest::multipart::Form::new().part("mesh", part);
-    let r = api.send("POST chunked big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    let r = api
+        .send("POST chunked big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form))
+        .await;
     r.assert_problem(413, "upload-too-large");
     // Too many vertices.
     let many = to_ply(&grid_with_holes(30, &[(5, 5, 3)]));
@@ -201,23 +215,43 @@ async fn bad_uploads_get_their_problem(db: Db) {
     let nm = b"OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n".to_vec();
     api.submit(nm, "nm.off", None).await.assert_problem(422, "invalid-mesh");
     // Bad params: out of range, unknown field, not JSON, wrong type.
-    let p = api.submit(small.clone(), "a.ply", Some(r#"{"smoothing": {"lambda": 5}}"#)).await.assert_problem(422, "invalid-params");
+    let p = api
+        .submit(small.clone(), "a.ply", Some(r#"{"smoothing": {"lambda": 5}}"#))
+        .await
+        .assert_problem(422, "invalid-params");
     assert_eq!(p["field"], "smoothing.lambda");
-    let p = api.submit(small.clone(), "a.ply", Some(r#"{"colour": "red"}"#)).await.assert_problem(422, "invalid-params");
+    let p = api
+        .submit(small.clone(), "a.ply", Some(r#"{"colour": "red"}"#))
+        .await
+        .assert_problem(422, "invalid-params");
     assert!(p["detail"].as_str().unwrap().contains("colour"), "{p}");
-    api.submit(small.clone(), "a.ply", Some("{mode: smooth")).await.assert_problem(422, "invalid-params");
-    api.submit(small.clone(), "a.ply", Some(r#"{"mode": 3}"#)).await.assert_problem(422, "invalid-params");
+    api.submit(small.clone(), "a.ply", Some("{mode: smooth"))
+        .await
+        .assert_problem(422, "invalid-params");
+    api.submit(small.clone(), "a.ply", Some(r#"{"mode": 3}"#))
+        .await
+        .assert_problem(422, "invalid-params");
     // Malformed requests.
     let form = reqwest::multipart::Form::new().text("params", SMOOTH);
-    let r = api.send("POST no mesh", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    let r = api
+        .send("POST no mesh", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form))
+        .await;
     r.assert_problem(400, "bad-request");
-    let r = api.send("POST json", api.http.post(format!("{}/v1/jobs", api.base)).body("{}")).await;
+    let r = api
+        .send("POST json", api.http.post(format!("{}/v1/jobs", api.base)).body("{}"))
+        .await;
     r.assert_problem(400, "bad-request");
-    let form = reqwest::multipart::Form::new().part("mesh", reqwest::multipart::Part::bytes(small.clone())).text("extra", "x");
-    let r = api.send("POST extra", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+    let form = reqwest::multipart::Form::new()
+        .part("mesh", reqwest::multipart::Part::bytes(small.clone()))
+        .text("extra", "x");
+    let r = api
+        .send("POST extra", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form))
+        .await;
     r.assert_problem(400, "bad-request");
     // Unknown job, bad ids, bad list queries, unknown route, wrong method.
-    api.get("/v1/jobs/0190b1d2-0000-7000-8000-000000000000").await.assert_problem(404, "not-found");
+    api.get("/v1/jobs/0190b1d2-0000-7000-8000-000000000000")
+        .await
+        .assert_problem(404, "not-found");
     api.get("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
     api.delete("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
     api.get("/v1/jobs?state=done").await.assert_problem(400, "bad-request");
@@ -242,9 +276,17 @@ async fn cancel_running_and_queued_jobs(db: Db) {
     .await;
     let api = Api::new(&srv.base);
     let mesh = to_ply(&holes_grid());
-    let a = api.submit(mesh.clone(), "a.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
-    let b = api.submit(mesh.clone(), "b.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
-    let running = api.poll_until(&a, "running with a stage", |j| j["state"] == "running" && j["stage"].is_string()).await;
+    let a = api.submit(mesh.clone(), "a.ply", Some(SMOOTH)).await.json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let b = api.submit(mesh.clone(), "b.ply", Some(SMOOTH)).await.json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let running = api
+        .poll_until(&a, "running with a stage", |j| j["state"] == "running" && j["stage"].is_string())
+        .await;
     assert!((0.0..=1.0).contains(&running["progress"].as_f64().unwrap()));
     assert!(running["started_at"].as_str().is_some());
 
@@ -288,7 +330,9 @@ async fn fifty_concurrent_submissions_all_finish(db: Db) {
     let mut tasks = Vec::new();
     for i in 0..50 {
         let (api, body) = (api.clone(), body.clone());
-        tasks.push(tokio::spawn(async move { api.submit(body, &format!("m{i}.ply"), Some(SMOOTH)).await }));
+        tasks.push(tokio::spawn(
+            async move { api.submit(body, &format!("m{i}.ply"), Some(SMOOTH)).await },
+        ));
     }
     let mut ids = Vec::new();
     for t in tasks {
@@ -340,7 +384,10 @@ async fn queue_depth_limit_answers_503_with_retry_after(db: Db) {
     .await;
     let api = Api::new(&srv.base);
     let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
-    let a = api.submit(body.clone(), "a.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    let a = api.submit(body.clone(), "a.ply", Some(SMOOTH)).await.json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     api.poll_until(&a, "running", |j| j["state"] == "running").await;
     let b = api.submit(body.clone(), "b.ply", Some(SMOOTH)).await;
     assert_eq!(b.status, 202);
@@ -444,7 +491,10 @@ async fn routes_match_openapi() {
     let missing_in_spec: Vec<_> = routes.difference(&spec_ops).collect();
     let missing_in_router: Vec<_> = spec_ops.difference(&routes).collect();
     assert!(missing_in_spec.is_empty(), "served but not in openapi.yaml: {missing_in_spec:?}");
-    assert!(missing_in_router.is_empty(), "in openapi.yaml but not served: {missing_in_router:?}");
+    assert!(
+        missing_in_router.is_empty(),
+        "in openapi.yaml but not served: {missing_in_router:?}"
+    );
 
     let srv = InProcess::start(|_| {}).await;
     let api = Api::new(&srv.base);
@@ -471,13 +521,21 @@ async fn health_readiness_metrics_and_healthcheck(db: Db) {
     let m = api.get("/metrics").await;
     assert!(m.header("content-type").unwrap().starts_with("text/plain"));
     let text = String::from_utf8(m.body).unwrap();
-    for needle in ["meshmend_jobs{state=\"queued\"} 0", "meshmend_queue_depth 0", "meshmend_upload_bytes_total"] {
+    for needle in [
+        "meshmend_jobs{state=\"queued\"} 0",
+        "meshmend_queue_depth 0",
+        "meshmend_upload_bytes_total",
+    ] {
         assert!(text.contains(needle), "{needle} missing from:\n{text}");
     }
     let base = srv.base.clone();
-    let ok = tokio::task::spawn_blocking(move || meshmend::service::healthcheck(&format!("{base}/healthz"))).await.unwrap();
+    let ok = tokio::task::spawn_blocking(move || meshmend::service::healthcheck(&format!("{base}/healthz")))
+        .await
+        .unwrap();
     assert!(ok.is_ok(), "{ok:?}");
-    let bad = tokio::task::spawn_blocking(|| meshmend::service::healthcheck("http://127.0.0.1:9/healthz")).await.unwrap();
+    let bad = tokio::task::spawn_blocking(|| meshmend::service::healthcheck("http://127.0.0.1:9/healthz"))
+        .await
+        .unwrap();
     assert!(bad.is_err());
     api.assert_no_5xx();
     srv.stop().await;
@@ -491,7 +549,10 @@ async fn finished_results_expire(db: Db) {
     .await;
     let api = Api::new(&srv.base);
     let body = to_ply(&grid_with_holes(8, &[(2, 2, 2)]));
-    let id = api.submit(body, "e.ply", Some(SMOOTH)).await.json()["id"].as_str().unwrap().to_string();
+    let id = api.submit(body, "e.ply", Some(SMOOTH)).await.json()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let j = api.wait_terminal(&id).await;
     assert_eq!(j["state"], "succeeded", "{j:#}");
     let j = api.poll_until(&id, "expired", |j| j["files_deleted"] == true).await;
@@ -523,7 +584,9 @@ async fn large_uploads_are_validated_by_the_worker(db: Db) {
     assert_eq!(done["input"]["holes"], 1);
 
     // Not a mesh at all is still caught at submission (format sniffing).
-    api.submit(b"garbage".to_vec(), "g.ply", None).await.assert_problem(415, "unsupported-format");
+    api.submit(b"garbage".to_vec(), "g.ply", None)
+        .await
+        .assert_problem(415, "unsupported-format");
     // A truncated PLY passes the sniff; the worker fails the job with the reason.
     let full = to_ply(&mesh);
     let cut = full[..full.len() * 2 / 3].to_vec();
@@ -545,7 +608,11 @@ async fn large_uploads_are_validated_by_the_worker(db: Db) {
 /// its lease expires: it never stays `running` forever.
 fn crash_with_no_attempts_left_fails_the_job_with_the_reason(db: Db) {
     let dir = tempfile::tempdir().unwrap();
-    let env = [("MESHMEND_LEASE_SECONDS", "3"), ("MESHMEND_MAX_ATTEMPTS", "1"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000")];
+    let env = [
+        ("MESHMEND_LEASE_SECONDS", "3"),
+        ("MESHMEND_MAX_ATTEMPTS", "1"),
+        ("MESHMEND_DEBUG_STAGE_DELAY_MS", "2000"),
+    ];
     let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
@@ -591,7 +658,11 @@ fn openapi_fill_params_cover_every_field() {
     }
     let mut all = Vec::new();
     keys(&defaults, "", &mut all);
-    let names: HashSet<String> = block.iter().filter_map(|l| l.trim_start().strip_suffix(':')).map(|s| s.to_string()).collect();
+    let names: HashSet<String> = block
+        .iter()
+        .filter_map(|l| l.trim_start().strip_suffix(':'))
+        .map(|s| s.to_string())
+        .collect();
     let missing: Vec<_> = all.iter().filter(|k| !names.contains(k.rsplit('.').next().unwrap())).collect();
     assert!(missing.is_empty(), "FillParams fields missing from openapi.yaml: {missing:?}");
 }
@@ -641,14 +712,20 @@ fn big_upload_does_not_grow_server_memory() {
         let chunks = body_len.div_ceil(1 << 20);
         let head = futures::stream::once(futures::future::ready(Ok::<_, std::io::Error>(bytes::Bytes::from(header))));
         let data = futures::stream::iter((0..chunks).map(move |i| {
-            let n = if i + 1 == chunks { (body_len - i * (1 << 20)) as usize } else { 1 << 20 };
+            let n = if i + 1 == chunks {
+                (body_len - i * (1 << 20)) as usize
+            } else {
+                1 << 20
+            };
             Ok::<_, std::io::Error>(chunk.slice(..n))
         }));
         use futures::StreamExt;
         let body = reqwest::Body::wrap_stream(head.chain(data));
         let part = reqwest::multipart::Part::stream_with_length(body, total).file_name("big.ply");
         let form = reqwest::multipart::Form::new().part("mesh", part);
-        let r = api.send("POST big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form)).await;
+        let r = api
+            .send("POST big", api.http.post(format!("{}/v1/jobs", api.base)).multipart(form))
+            .await;
         assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
         let j = r.json();
         assert_eq!(j["input"]["bytes"], total);
@@ -660,7 +737,11 @@ fn big_upload_does_not_grow_server_memory() {
         api.assert_no_5xx();
     });
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    if let Some(kb) = status.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok()) {
+    if let Some(kb) = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+    {
         assert!(kb < 64 * 1024, "server peak RSS {kb} kB during a {} MB upload", total >> 20);
     }
 }
@@ -671,7 +752,9 @@ fn big_upload_does_not_grow_server_memory() {
 async fn store_fences_stale_attempts(db: Db) {
     use meshmend::service::store::{self, Finish, Heartbeat, Insert, NewJob};
     let dir = tempfile::tempdir().unwrap();
-    let url = db.url().unwrap_or_else(|| format!("sqlite://{}", dir.path().join("jobs.db").display()));
+    let url = db
+        .url()
+        .unwrap_or_else(|| format!("sqlite://{}", dir.path().join("jobs.db").display()));
     let s = store::open(&url).await.unwrap();
     let inserted = |r: Insert| matches!(r, Insert::Inserted);
     let new = |id: &str| NewJob {
@@ -694,7 +777,10 @@ async fn store_fences_stale_attempts(db: Db) {
     let c1 = s.claim(2_000, "w1", 1_000).await.unwrap().unwrap();
     assert_eq!((c1.id.as_str(), c1.attempt), (id, 1));
     assert!(s.claim(2_000, "w2", 1_000).await.unwrap().is_none(), "claimed once");
-    assert_eq!(s.heartbeat(id, 1, 2_500, 1_000, Some("load"), 0.1).await.unwrap(), Heartbeat::Continue);
+    assert_eq!(
+        s.heartbeat(id, 1, 2_500, 1_000, Some("load"), 0.1).await.unwrap(),
+        Heartbeat::Continue
+    );
     // w1 stalls; its lease (renewed to 3_500) expires and the reaper queues the job again.
     assert!(s.reap(3_000, 0, "x").await.unwrap().is_empty());
     assert_eq!(s.get(id).await.unwrap().unwrap().state, "running");
@@ -714,7 +800,10 @@ async fn store_fences_stale_attempts(db: Db) {
     assert!(!s.finish(id, 1, 4_300, 10, ok("stale")).await.unwrap());
     assert!(s.finish(id, 2, 4_400, 10, ok("fresh")).await.unwrap());
     let j = s.get(id).await.unwrap().unwrap();
-    assert_eq!((j.state.as_str(), j.result_key.as_deref(), j.expires_at), ("succeeded", Some("fresh"), Some(4_410)));
+    assert_eq!(
+        (j.state.as_str(), j.result_key.as_deref(), j.expires_at),
+        ("succeeded", Some("fresh"), Some(4_410))
+    );
 
     // Hand-back at shutdown: the attempt is given back.
     let id2 = "0190b1d2-0000-7000-8000-000000000002";
@@ -724,14 +813,23 @@ async fn store_fences_stale_attempts(db: Db) {
     assert!(s.finish(id2, 1, 5_100, 10, Finish::Release).await.unwrap());
     assert_eq!(s.claim(5_200, "w1", 1_000).await.unwrap().unwrap().attempt, 1);
     // A cancel request reaches the running worker through its heartbeat, and blocks success.
-    assert!(matches!(s.request_cancel(id2, 5_300, 10).await.unwrap(), store::Cancel::Requested(_)));
-    assert_eq!(s.heartbeat(id2, 1, 5_400, 1_000, None, 0.2).await.unwrap(), Heartbeat::CancelRequested);
+    assert!(matches!(
+        s.request_cancel(id2, 5_300, 10).await.unwrap(),
+        store::Cancel::Requested(_)
+    ));
+    assert_eq!(
+        s.heartbeat(id2, 1, 5_400, 1_000, None, 0.2).await.unwrap(),
+        Heartbeat::CancelRequested
+    );
     assert!(!s.finish(id2, 1, 5_500, 10, ok("late")).await.unwrap());
     assert!(s.finish(id2, 1, 5_500, 10, Finish::Canceled).await.unwrap());
     assert_eq!(s.get(id2).await.unwrap().unwrap().state, "canceled");
     // Queue depth is enforced by the insert itself.
     assert!(inserted(s.insert(new("0190b1d2-0000-7000-8000-000000000003"), 1).await.unwrap()));
-    assert!(matches!(s.insert(new("0190b1d2-0000-7000-8000-000000000004"), 1).await.unwrap(), Insert::QueueFull));
+    assert!(matches!(
+        s.insert(new("0190b1d2-0000-7000-8000-000000000004"), 1).await.unwrap(),
+        Insert::QueueFull
+    ));
     assert_eq!(s.count_queued().await.unwrap(), 1);
 
     // An idempotency key is unique per owner: the second insert returns the first job.
@@ -748,11 +846,22 @@ async fn store_fences_stale_attempts(db: Db) {
         other => panic!("expected the first job, got {other:?}"),
     }
     // Another owner may use the same key.
-    assert!(inserted(s.insert(keyed("0190b1d2-0000-7000-8000-00000000000c", "portal"), 10).await.unwrap()));
+    assert!(inserted(
+        s.insert(keyed("0190b1d2-0000-7000-8000-00000000000c", "portal"), 10).await.unwrap()
+    ));
     // The per-owner limit of active jobs.
-    let limited = |id: &str| NewJob { owner: "lab".into(), max_active: 2, ..new(id) };
-    assert!(inserted(s.insert(limited("0190b1d2-0000-7000-8000-00000000000d"), 10).await.unwrap()));
-    assert!(matches!(s.insert(limited("0190b1d2-0000-7000-8000-00000000000e"), 10).await.unwrap(), Insert::TooManyActive));
+    let limited = |id: &str| NewJob {
+        owner: "lab".into(),
+        max_active: 2,
+        ..new(id)
+    };
+    assert!(inserted(
+        s.insert(limited("0190b1d2-0000-7000-8000-00000000000d"), 10).await.unwrap()
+    ));
+    assert!(matches!(
+        s.insert(limited("0190b1d2-0000-7000-8000-00000000000e"), 10).await.unwrap(),
+        Insert::TooManyActive
+    ));
     // Listing by owner.
     let lab = s.list(Some("lab"), None, None, 10).await.unwrap();
     assert_eq!(lab.len(), 2);
@@ -807,7 +916,10 @@ async fn api_keys_separate_tenants(db: Db) {
     let p = r.assert_problem(401, "unauthorized");
     assert!(r.header("www-authenticate").unwrap().starts_with("Bearer"), "{p}");
     anon.get("/v1/jobs").await.assert_problem(401, "unauthorized");
-    anon.with_token("not-a-key-0123456789").get("/v1/jobs").await.assert_problem(401, "unauthorized");
+    anon.with_token("not-a-key-0123456789")
+        .get("/v1/jobs")
+        .await
+        .assert_problem(401, "unauthorized");
     let r = anon.get_with("/v1/jobs", &[("authorization", &format!("Basic {PORTAL}"))]).await;
     r.assert_problem(401, "unauthorized");
     // Operations endpoints stay open.
@@ -825,7 +937,9 @@ async fn api_keys_separate_tenants(db: Db) {
     r.assert_problem(429, "too-many-jobs");
     assert!(r.header("retry-after").is_some());
     // lab-service's uploads are limited to 200 KiB.
-    lab.submit(vec![b'#'; 300 << 10], "big.obj", None).await.assert_problem(413, "upload-too-large");
+    lab.submit(vec![b'#'; 300 << 10], "big.obj", None)
+        .await
+        .assert_problem(413, "upload-too-large");
 
     // Another tenant's job does not exist for you.
     for path in [format!("/v1/jobs/{pid}"), format!("/v1/jobs/{pid}/result")] {
@@ -834,7 +948,12 @@ async fn api_keys_separate_tenants(db: Db) {
     lab.delete(&format!("/v1/jobs/{pid}")).await.assert_problem(404, "not-found");
     portal.get(&format!("/v1/jobs/{lid}")).await.assert_problem(404, "not-found");
     let mine = portal.get("/v1/jobs").await.json();
-    let ids: Vec<_> = mine["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect();
+    let ids: Vec<_> = mine["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["id"].as_str().unwrap().to_string())
+        .collect();
     assert_eq!(ids, vec![pid.clone()]);
     // The admin sees both.
     let all = admin.get("/v1/jobs").await.json();
@@ -872,19 +991,36 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
     assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
     assert_eq!(again.header("location").unwrap(), format!("/v1/jobs/{id}"));
     // Different params (or mesh) under the same key: 422.
-    let p = portal.submit_with(body.clone(), "s.ply", Some(r#"{"mode": "smooth", "debug_intermediates": true}"#), &key).await;
+    let p = portal
+        .submit_with(
+            body.clone(),
+            "s.ply",
+            Some(r#"{"mode": "smooth", "debug_intermediates": true}"#),
+            &key,
+        )
+        .await;
     p.assert_problem(422, "idempotency-key-reused");
     let mut other = body.clone();
     other.extend_from_slice(b"\n");
-    portal.submit_with(other, "s.ply", Some(SMOOTH), &key).await.assert_problem(422, "idempotency-key-reused");
+    portal
+        .submit_with(other, "s.ply", Some(SMOOTH), &key)
+        .await
+        .assert_problem(422, "idempotency-key-reused");
     // Another tenant's key space is its own.
     let theirs = lab.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
     assert_eq!(theirs.status, 202);
     assert_ne!(theirs.json()["id"], id.as_str());
     // A malformed key is a 400.
     let bad = [("idempotency-key", "")];
-    portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &bad).await.assert_problem(400, "bad-request");
-    assert_eq!(portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(), 1, "one job for the portal");
+    portal
+        .submit_with(body.clone(), "s.ply", Some(SMOOTH), &bad)
+        .await
+        .assert_problem(400, "bad-request");
+    assert_eq!(
+        portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(),
+        1,
+        "one job for the portal"
+    );
     let j = portal.wait_terminal(&id).await;
     assert_eq!(j["state"], "succeeded", "{j:#}");
     // The retry after completion still answers with the (finished) first job.
@@ -909,7 +1045,9 @@ async fn no_keys_means_loopback_only_and_cors_follows_config() {
     assert!(err.contains("MESHMEND_API_KEYS") && err.contains("loopback"), "{err}");
     // With keys it may listen anywhere (checked on the wildcard address, reached on loopback).
     keys(&mut a);
-    let srv = meshmend::service::start(meshmend::service::Config::from_args(&a).unwrap()).await.unwrap();
+    let srv = meshmend::service::start(meshmend::service::Config::from_args(&a).unwrap())
+        .await
+        .unwrap();
     srv.shutdown().await;
 
     let srv = InProcess::start(|a| a.cors_origins = Some("https://portal.example.com".into())).await;
@@ -926,11 +1064,30 @@ async fn no_keys_means_loopback_only_and_cors_follows_config() {
     let h = pre.headers();
     assert_eq!(h["access-control-allow-origin"], "https://portal.example.com");
     let allowed = h["access-control-allow-headers"].to_str().unwrap().to_ascii_lowercase();
-    assert!(allowed.contains("authorization") && allowed.contains("idempotency-key"), "{allowed}");
-    let r = http.get(format!("{}/v1/jobs", srv.base)).header("origin", "https://portal.example.com").send().await.unwrap();
+    assert!(
+        allowed.contains("authorization") && allowed.contains("idempotency-key"),
+        "{allowed}"
+    );
+    let r = http
+        .get(format!("{}/v1/jobs", srv.base))
+        .header("origin", "https://portal.example.com")
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.headers()["access-control-allow-origin"], "https://portal.example.com");
-    assert!(r.headers()["access-control-expose-headers"].to_str().unwrap().to_ascii_lowercase().contains("location"));
-    let r = http.get(format!("{}/v1/jobs", srv.base)).header("origin", "https://evil.example.com").send().await.unwrap();
+    assert!(
+        r.headers()["access-control-expose-headers"]
+            .to_str()
+            .unwrap()
+            .to_ascii_lowercase()
+            .contains("location")
+    );
+    let r = http
+        .get(format!("{}/v1/jobs", srv.base))
+        .header("origin", "https://evil.example.com")
+        .send()
+        .await
+        .unwrap();
     assert!(r.headers().get("access-control-allow-origin").is_none());
     srv.stop().await;
 }

@@ -18,8 +18,8 @@ use super::offset::Domain;
 use super::params::{Smoothing, SmoothingMethod};
 use crate::geometry::laplacian::cotan_weights;
 use crate::geometry::vertex_normals;
-use crate::mesh::topology::{NONE, Topology};
 use crate::mesh::Vec3;
+use crate::mesh::topology::{NONE, Topology};
 
 /// `t` of the implicit bi-Laplacian step for a window `window_length` wide: damps that
 /// wavelength to 5 %: `1/(1 + t κ⁴) = 0.05 ⇔ t = 19/κ⁴`, κ = 2π/λ.

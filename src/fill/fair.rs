@@ -9,8 +9,8 @@
 
 use crate::geometry::laplacian::{cotan_weights, vertex_areas};
 use crate::geometry::sparse::SpdSolver;
-use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FairError {
@@ -203,7 +203,14 @@ fn free_indices(free: &[bool]) -> (Vec<u32>, usize) {
 /// Adds the energy term `w·|Σ_j row_j·x_j|²` to the normal equations over the free vertices
 /// (lower triangle of the matrix in `triplets`, right-hand side `rhs`): the fixed vertices'
 /// part of the row moves to the right-hand side.
-fn push_energy_row(row: &[(u32, f64)], w: f64, positions: &[Vec3], free_index: &[u32], triplets: &mut Vec<(usize, usize, f64)>, rhs: &mut [Vec3]) {
+fn push_energy_row(
+    row: &[(u32, f64)],
+    w: f64,
+    positions: &[Vec3],
+    free_index: &[u32],
+    triplets: &mut Vec<(usize, usize, f64)>,
+    rhs: &mut [Vec3],
+) {
     let mut fixed = Vec3::zeros();
     for &(j, c) in row {
         if free_index[j as usize] == u32::MAX {
@@ -226,7 +233,13 @@ fn push_energy_row(row: &[(u32, f64)], w: f64, positions: &[Vec3], free_index: &
 }
 
 /// Solves the normal equations and writes the free vertices' positions.
-fn solve_free(positions: &mut [Vec3], free_index: &[u32], nfree: usize, triplets: &[(usize, usize, f64)], rhs: &[Vec3]) -> Result<(), FairError> {
+fn solve_free(
+    positions: &mut [Vec3],
+    free_index: &[u32],
+    nfree: usize,
+    triplets: &[(usize, usize, f64)],
+    rhs: &[Vec3],
+) -> Result<(), FairError> {
     let solver = SpdSolver::new(nfree, triplets).map_err(|e| FairError::Solve(e.to_string()))?;
     let x = solver.solve(rhs).map_err(|e| FairError::Solve(e.to_string()))?;
     for (p, &fi) in positions.iter_mut().zip(free_index) {

@@ -50,7 +50,15 @@ pub struct HeightFrame<'a> {
 /// per domain vertex, the part of its change that the ramp withheld, `(1 − β)·(Δh_v − mean Δh)`
 /// along the normal (zero in the region; what seam.rs's `sharpen_rim` may add back).
 pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u32]) -> (f64, Vec<Vec3>) {
-    let HeightFrame { s, o, normals, topo, n_region, ring, ramp_rings } = *frame;
+    let HeightFrame {
+        s,
+        o,
+        normals,
+        topo,
+        n_region,
+        ring,
+        ramp_rings,
+    } = *frame;
     let nd = x.len();
     let height = |p: &[Vec3], v: usize| (p[v] - s[v]).dot(&normals[v]);
     let mut dh: Vec<Option<f64>> = (n_region..nd)
@@ -97,7 +105,11 @@ pub fn copy_source_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], sources: &[u
 
 /// `min(1, ring / ramp_rings)` (1 without a ramp).
 fn ramp(ring: usize, ramp_rings: usize) -> f64 {
-    if ramp_rings == 0 { 1.0 } else { ring.min(ramp_rings) as f64 / ramp_rings as f64 }
+    if ramp_rings == 0 {
+        1.0
+    } else {
+        ring.min(ramp_rings) as f64 / ramp_rings as f64
+    }
 }
 
 /// Moves each fill vertex `v ≥ n_region` of `x` along the S normal `normals[v]` so that the
@@ -106,9 +118,20 @@ fn ramp(ring: usize, ramp_rings: usize) -> f64 {
 /// `min(1, ring / ramp_rings)`.
 /// Deterministic: ties are broken by vertex index. Returns the RMS height change.
 pub fn match_relief_heights(frame: &HeightFrame<'_>, x: &mut [Vec3], exemplar: &[bool]) -> f64 {
-    let HeightFrame { s, o, normals, n_region, ring, ramp_rings, .. } = *frame;
+    let HeightFrame {
+        s,
+        o,
+        normals,
+        n_region,
+        ring,
+        ramp_rings,
+        ..
+    } = *frame;
     let nd = x.len();
-    let mut ex: Vec<f64> = (0..n_region).filter(|&v| exemplar[v]).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
+    let mut ex: Vec<f64> = (0..n_region)
+        .filter(|&v| exemplar[v])
+        .map(|v| (o[v] - s[v]).dot(&normals[v]))
+        .collect();
     if ex.is_empty() || nd == n_region {
         return 0.0;
     }
@@ -163,7 +186,15 @@ mod tests {
         let ring = vec![0; n]; // no ramp
         let exemplar: Vec<bool> = (0..n).map(|v| v < n_region).collect();
         let before: Vec<Vec3> = x.clone();
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
+        let frame = HeightFrame {
+            s: &s,
+            o: &o,
+            normals: &normals,
+            topo: &topo,
+            n_region,
+            ring: &ring,
+            ramp_rings: 0,
+        };
         let rms = match_relief_heights(&frame, &mut x, &exemplar);
         assert!(rms > 0.1, "the half-amplitude fill must change, rms {rms}");
         let h: Vec<f64> = (n_region..n).map(|v| x[v].z - s[v].z).collect();
@@ -175,7 +206,12 @@ mod tests {
             (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
         };
         let ex: Vec<f64> = (0..n_region).map(|v| o[v].z - s[v].z).collect();
-        assert!((std(&h) / std(&ex) - 1.0).abs() < 0.05, "spread matched: {} vs {}", std(&h), std(&ex));
+        assert!(
+            (std(&h) / std(&ex) - 1.0).abs() < 0.05,
+            "spread matched: {} vs {}",
+            std(&h),
+            std(&ex)
+        );
         // heights keep their order (a monotone map)
         for a in n_region..n {
             for b in n_region..n {
@@ -204,7 +240,9 @@ mod tests {
         let row = |v: usize| m.positions[v].y.round() as usize;
         let n_region = (0..n).filter(|&v| row(v) <= last_region_row).count();
         assert!((0..n_region).all(|v| row(v) <= last_region_row), "grid numbers rows first");
-        let ring = (0..n).map(|v| if v < n_region { usize::MAX } else { row(v) - last_region_row }).collect();
+        let ring = (0..n)
+            .map(|v| if v < n_region { usize::MAX } else { row(v) - last_region_row })
+            .collect();
         (m, topo, n_region, ring)
     }
 
@@ -220,7 +258,15 @@ mod tests {
         let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else { (v % 10) as u32 }).collect();
         let mut x: Vec<Vec3> = s.iter().map(|p| p + Vec3::z() * 0.3).collect();
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
+        let frame = HeightFrame {
+            s: &s,
+            o: &o,
+            normals: &normals,
+            topo: &topo,
+            n_region,
+            ring: &ring,
+            ramp_rings: 0,
+        };
         let x0 = x.clone();
         let (rms, withheld) = copy_source_heights(&frame, &mut x, &sources);
         assert!(rms > 0.3, "heights changed: {rms}");
@@ -231,11 +277,21 @@ mod tests {
         let (_, withheld) = copy_source_heights(&HeightFrame { ramp_rings: 4, ..frame }, &mut ramped, &sources);
         for v in n_region..n {
             let full = x[v] - x0[v];
-            assert!((ramped[v] - x0[v] + withheld[v] - full).norm() < 1e-12, "vertex {v}: applied + withheld = full");
+            assert!(
+                (ramped[v] - x0[v] + withheld[v] - full).norm() < 1e-12,
+                "vertex {v}: applied + withheld = full"
+            );
             let share = 1.0 - (ring[v].min(4) as f64) / 4.0;
-            assert!((withheld[v] - full * share).norm() < 1e-12, "vertex {v} (ring {}): withheld share {share}", ring[v]);
+            assert!(
+                (withheld[v] - full * share).norm() < 1e-12,
+                "vertex {v} (ring {}): withheld share {share}",
+                ring[v]
+            );
         }
-        assert!((0..n_region).all(|v| withheld[v] == Vec3::zeros()), "nothing withheld in the region");
+        assert!(
+            (0..n_region).all(|v| withheld[v] == Vec3::zeros()),
+            "nothing withheld in the region"
+        );
         // without a ramp: the fill's heights follow its sources' (smoothed over the ring), and
         // their mean stays where it was
         let hf: Vec<f64> = (n_region..n).map(|v| x[v].z).collect();
@@ -262,17 +318,38 @@ mod tests {
         let n = m.positions.len();
         let s = m.positions.clone();
         let o: Vec<Vec3> = (0..n).map(|v| s[v] + Vec3::z() * if v == 0 { 1.0 } else { 0.0 }).collect();
-        let sources: Vec<u32> = (0..n).map(|v| if v < n_region { u32::MAX } else if v % 2 == 0 { 0 } else { 1 }).collect();
+        let sources: Vec<u32> = (0..n)
+            .map(|v| {
+                if v < n_region {
+                    u32::MAX
+                } else if v % 2 == 0 {
+                    0
+                } else {
+                    1
+                }
+            })
+            .collect();
         let mut x = s.clone();
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 0 };
+        let frame = HeightFrame {
+            s: &s,
+            o: &o,
+            normals: &normals,
+            topo: &topo,
+            n_region,
+            ring: &ring,
+            ramp_rings: 0,
+        };
         copy_source_heights(&frame, &mut x, &sources);
         let spread = |pick: usize| -> f64 {
             let z: Vec<f64> = (n_region..n).filter(|v| v % 2 == pick).map(|v| x[v].z).collect();
             z.iter().sum::<f64>() / z.len() as f64
         };
         let contrast = spread(0) - spread(1);
-        assert!(contrast > 0.0 && contrast < 0.5, "high and low copies pulled together: contrast {contrast} (unsmoothed 1)");
+        assert!(
+            contrast > 0.0 && contrast < 0.5,
+            "high and low copies pulled together: contrast {contrast} (unsmoothed 1)"
+        );
     }
 
     #[test]
@@ -282,11 +359,23 @@ mod tests {
         let n = m.positions.len();
         let row = |v: usize| m.positions[v].y.round() as usize;
         let s = m.positions.clone();
-        let o: Vec<Vec3> = s.iter().enumerate().map(|(v, p)| p + Vec3::z() * if v % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let o: Vec<Vec3> = s
+            .iter()
+            .enumerate()
+            .map(|(v, p)| p + Vec3::z() * if v % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
         let mut x = s.clone();
         let exemplar = vec![true; n];
         let normals = vec![Vec3::z(); n];
-        let frame = HeightFrame { s: &s, o: &o, normals: &normals, topo: &topo, n_region, ring: &ring, ramp_rings: 4 };
+        let frame = HeightFrame {
+            s: &s,
+            o: &o,
+            normals: &normals,
+            topo: &topo,
+            n_region,
+            ring: &ring,
+            ramp_rings: 4,
+        };
         match_relief_heights(&frame, &mut x, &exemplar);
         let max_dz = |r: usize| (0..n).filter(|&v| row(v) == r).map(|v| (x[v].z - s[v].z).abs()).fold(0.0, f64::max);
         assert!(max_dz(2) <= 0.25 + 1e-12, "first fill ring moves at most a quarter: {}", max_dz(2));

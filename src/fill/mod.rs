@@ -25,9 +25,9 @@ use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_o
 use fair::FairError;
 use smooth_fill::{Continuity, HolePatch, SmoothFillParams, smooth_fill};
 
+use crate::mesh::Mesh;
 use crate::mesh::holes::BoundaryLoop;
 use crate::mesh::validate::Prepared;
-use crate::mesh::Mesh;
 pub use params::{FillParams, ParamError};
 
 /// Pipeline stages, reported through [`Control::progress`].
@@ -184,13 +184,25 @@ pub struct FillOutcome {
 /// unchanged and in order; new ones are appended (DESIGN §2.9). Holes are filled in parallel;
 /// the output does not depend on the number of threads.
 pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
-    fill(Cow::Borrowed(&input.mesh), &input.topology, &input.warnings, input.area, params, ctl)
+    fill(
+        Cow::Borrowed(&input.mesh),
+        &input.topology,
+        &input.warnings,
+        input.area,
+        params,
+        ctl,
+    )
 }
 
 /// [`fill_holes`] taking the input by value: the output grows from the input's own storage
 /// instead of a copy of it (a reallocation that the allocator can often do in place).
 pub fn fill_holes_owned(input: Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
-    let Prepared { mesh, topology, warnings, area } = input;
+    let Prepared {
+        mesh,
+        topology,
+        warnings,
+        area,
+    } = input;
     fill(Cow::Owned(mesh), &topology, &warnings, area, params, ctl)
 }
 
@@ -210,7 +222,10 @@ fn fill(
     classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
     for (i, l) in loops.iter().enumerate() {
         if l.outer {
-            warnings.push(format!("loop {i} ({} edges) is an outer boundary and is left open", l.boundary_edges));
+            warnings.push(format!(
+                "loop {i} ({} edges) is an outer boundary and is left open",
+                l.boundary_edges
+            ));
         }
     }
     let selected = select::select_holes(&loops, &params.holes, &mesh.positions).map_err(FillError::Selection)?;
@@ -226,10 +241,17 @@ fn fill(
 
     let done = AtomicUsize::new(0);
     let total = selected.len().max(1);
-    let continuity = if params.fairing_continuity == 2 { Continuity::Curvature } else { Continuity::Tangent };
+    let continuity = if params.fairing_continuity == 2 {
+        Continuity::Curvature
+    } else {
+        Continuity::Tangent
+    };
     let smooth_params = match params.mode {
         params::Mode::Relief => SmoothFillParams::relief_patch(continuity),
-        params::Mode::Smooth => SmoothFillParams { continuity, ..SmoothFillParams::default() },
+        params::Mode::Smooth => SmoothFillParams {
+            continuity,
+            ..SmoothFillParams::default()
+        },
     };
     type HoleResult = (HolePatch, Option<relief_fill::ReliefInfo>, Option<relief_fill::ReliefDebug>);
     let patches: Vec<Result<HoleResult, FillError>> = selected
@@ -240,10 +262,13 @@ fn fill(
             let canceled = || ctl.is_canceled();
             // Stage names while a hole is worked on; the fraction moves when a hole is done.
             let stage = |s: Stage| ctl.progress(s, done.load(Ordering::Relaxed) as f64 / total as f64);
-            let mut patch = smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params, &canceled, &stage)
-                .map_err(|e| match e {
+            let mut patch =
+                smooth_fill(&mesh.positions, topo, &l.vertices, &l.half_edges, &smooth_params, &canceled, &stage).map_err(|e| match e {
                     FairError::Canceled => FillError::Canceled,
-                    e => FillError::Hole { hole: li, reason: e.to_string() },
+                    e => FillError::Hole {
+                        hole: li,
+                        reason: e.to_string(),
+                    },
                 })?;
             let mut info = None;
             let mut dbg = None;
@@ -259,7 +284,9 @@ fn fill(
                     Err(_) if ctl.is_canceled() => return Err(FillError::Canceled),
                     Err(reason) => {
                         // Reported, not hidden: the hole is closed, without relief, and says why.
-                        patch.warnings.push(format!("relief not synthesized ({reason}); this hole has the smooth fill"));
+                        patch
+                            .warnings
+                            .push(format!("relief not synthesized ({reason}); this hole has the smooth fill"));
                     }
                 }
             }
@@ -297,7 +324,10 @@ fn fill(
             Ok(x) => x,
             Err(FillError::Canceled) => return Err(FillError::Canceled),
             Err(e) => {
-                failed.push(FailedHole { loop_index: li, reason: e.to_string() });
+                failed.push(FailedHole {
+                    loop_index: li,
+                    reason: e.to_string(),
+                });
                 continue;
             }
         };
@@ -309,7 +339,11 @@ fn fill(
         for &p in &patch.new_positions {
             // Interpolation weights matter only when there are extra properties to carry.
             // (the originals keep their indices in `out`)
-            let weights = if has_props { nearest_loop_weights(&out.positions, &l.vertices, p) } else { Vec::new() };
+            let weights = if has_props {
+                nearest_loop_weights(&out.positions, &l.vertices, p)
+            } else {
+                Vec::new()
+            };
             out.push_interpolated_vertex(p, &weights);
         }
         let remap = |v: u32| if v >= patch.base { offset + (v - patch.base) } else { v };
@@ -330,14 +364,26 @@ fn fill(
         });
     }
     let stage_times = vec![
-        StageTime { stage: "select", seconds: select_s },
-        StageTime { stage: "holes", seconds: holes_s },
-        StageTime { stage: "assemble", seconds: t_assemble.elapsed().as_secs_f64() },
+        StageTime {
+            stage: "select",
+            seconds: select_s,
+        },
+        StageTime {
+            stage: "holes",
+            seconds: holes_s,
+        },
+        StageTime {
+            stage: "assemble",
+            seconds: t_assemble.elapsed().as_secs_f64(),
+        },
     ];
     if holes.is_empty() {
         if let Some(f) = failed.first() {
             // nothing could be filled: that is a failure, not an empty success
-            return Err(FillError::Hole { hole: f.loop_index, reason: f.reason.clone() });
+            return Err(FillError::Hole {
+                hole: f.loop_index,
+                reason: f.reason.clone(),
+            });
         }
     }
     let report = FillReport {
@@ -349,7 +395,11 @@ fn fill(
         stage_times,
         seconds: start.elapsed().as_secs_f64(),
     };
-    Ok(FillOutcome { mesh: out, report, intermediates })
+    Ok(FillOutcome {
+        mesh: out,
+        report,
+        intermediates,
+    })
 }
 
 fn check_canceled(ctl: &dyn Control) -> Result<(), FillError> {

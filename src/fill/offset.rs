@@ -123,7 +123,9 @@ pub fn offset_domain(
 
 fn mean_loop_edge(mesh: &Mesh, l: &[u32]) -> f64 {
     let n = l.len();
-    (0..n).map(|i| (mesh.positions[l[(i + 1) % n] as usize] - mesh.positions[l[i] as usize]).norm()).sum::<f64>()
+    (0..n)
+        .map(|i| (mesh.positions[l[(i + 1) % n] as usize] - mesh.positions[l[i] as usize]).norm())
+        .sum::<f64>()
         / n as f64
 }
 
@@ -165,8 +167,7 @@ fn try_domain(
     let region_mesh = Mesh::new(positions.clone(), faces.clone());
     let loops = boundary_loops(&region_mesh, &region_topo);
     let edges = 3 * faces.len() - loops.iter().map(|l| l.boundary_edges).sum::<usize>();
-    let euler = n_region as i64 - (edges / 2 + loops.iter().map(|l| l.boundary_edges).sum::<usize>()) as i64
-        + faces.len() as i64;
+    let euler = n_region as i64 - (edges / 2 + loops.iter().map(|l| l.boundary_edges).sum::<usize>()) as i64 + faces.len() as i64;
     if loops.len() != 2 || euler != 0 {
         return None;
     }

@@ -49,8 +49,7 @@ impl Serialize for HoleSelection {
 impl<'de> Deserialize<'de> for HoleSelection {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error;
-        const EXPECTED: &str =
-            r#"expected "auto", {"near": [[x,y,z],…]}, {"loops": [i,…]} or {"max_boundary_edges": N}"#;
+        const EXPECTED: &str = r#"expected "auto", {"near": [[x,y,z],…]}, {"loops": [i,…]} or {"max_boundary_edges": N}"#;
         let v = serde_json::Value::deserialize(d)?;
         match v {
             serde_json::Value::String(s) if s == "auto" => Ok(HoleSelection::Auto),
@@ -60,9 +59,7 @@ impl<'de> Deserialize<'de> for HoleSelection {
                 match k.as_str() {
                     "near" => Ok(HoleSelection::Near(serde_json::from_value(v).map_err(field)?)),
                     "loops" => Ok(HoleSelection::Loops(serde_json::from_value(v).map_err(field)?)),
-                    "max_boundary_edges" => {
-                        Ok(HoleSelection::MaxBoundaryEdges(serde_json::from_value(v).map_err(field)?))
-                    }
+                    "max_boundary_edges" => Ok(HoleSelection::MaxBoundaryEdges(serde_json::from_value(v).map_err(field)?)),
                     _ => Err(D::Error::custom(format!("holes: unknown key `{k}`; {EXPECTED}"))),
                 }
             }
@@ -98,7 +95,12 @@ pub struct Smoothing {
 
 impl Default for Smoothing {
     fn default() -> Self {
-        Smoothing { method: SmoothingMethod::Implicit, iterations: 15, lambda: 0.5, relax_iterations: 5 }
+        Smoothing {
+            method: SmoothingMethod::Implicit,
+            iterations: 15,
+            lambda: 0.5,
+            relax_iterations: 5,
+        }
     }
 }
 
@@ -142,7 +144,13 @@ pub struct Signature {
 
 impl Default for Signature {
     fn default() -> Self {
-        Signature { size: 13, k: 3, metric: Metric::Mixed, weight: 0.5, histogram: 0.75 }
+        Signature {
+            size: 13,
+            k: 3,
+            metric: Metric::Mixed,
+            weight: 0.5,
+            histogram: 0.75,
+        }
     }
 }
 
@@ -201,7 +209,10 @@ pub struct Output {
 
 impl Default for Output {
     fn default() -> Self {
-        Output { format: None, binary: true }
+        Output {
+            format: None,
+            binary: true,
+        }
     }
 }
 
@@ -286,8 +297,10 @@ pub struct ParamError {
 impl FillParams {
     /// Parses JSON parameters: unknown fields and wrong types are errors naming the field.
     pub fn from_json(text: &str) -> Result<FillParams, ParamError> {
-        let p: FillParams = serde_json::from_str(text)
-            .map_err(|e| ParamError { field: "params", reason: e.to_string() })?;
+        let p: FillParams = serde_json::from_str(text).map_err(|e| ParamError {
+            field: "params",
+            reason: e.to_string(),
+        })?;
         p.validate()?;
         Ok(p)
     }
@@ -308,10 +321,16 @@ impl FillParams {
             return bad("smoothing.lambda", format!("must be in (0, 1], got {}", s.lambda));
         }
         if s.relax_iterations > 100 {
-            return bad("smoothing.relax_iterations", format!("must be at most 100, got {}", s.relax_iterations));
+            return bad(
+                "smoothing.relax_iterations",
+                format!("must be at most 100, got {}", s.relax_iterations),
+            );
         }
         if !(1..=2).contains(&self.fairing_continuity) {
-            return bad("fairing_continuity", format!("must be 1 (tangent) or 2 (curvature), got {}", self.fairing_continuity));
+            return bad(
+                "fairing_continuity",
+                format!("must be 1 (tangent) or 2 (curvature), got {}", self.fairing_continuity),
+            );
         }
         let g = &self.signature;
         if g.size % 2 == 0 || !(3..=31).contains(&g.size) {

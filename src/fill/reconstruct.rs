@@ -80,12 +80,22 @@ impl Reconstruction {
             trip.push((i, i, mu * sys.areas[i]));
         }
         for row in &extra {
-            let free_part: Vec<(usize, f64)> =
-                row.entries.iter().filter(|&&(v, _)| sys.row_of[v as usize] != u32::MAX).map(|&(v, c)| (sys.row_of[v as usize] as usize, c)).collect();
+            let free_part: Vec<(usize, f64)> = row
+                .entries
+                .iter()
+                .filter(|&&(v, _)| sys.row_of[v as usize] != u32::MAX)
+                .map(|&(v, c)| (sys.row_of[v as usize] as usize, c))
+                .collect();
             push_row_square(&free_part, row.weight, &mut trip);
         }
         let solver = SpdSolver::new(n, &trip)?;
-        Ok(Reconstruction { sys, rows, mu, extra, solver })
+        Ok(Reconstruction {
+            sys,
+            rows,
+            mu,
+            extra,
+            solver,
+        })
     }
 
     /// Solves for the free vertices and writes them into `x` (whose fixed entries are the
@@ -94,7 +104,10 @@ impl Reconstruction {
         let sys = &self.sys;
         let n = sys.dim();
         if extra_targets.len() != self.extra.len() {
-            return Err(SolveError::RhsSize { expected: self.extra.len(), got: extra_targets.len() });
+            return Err(SolveError::RhsSize {
+                expected: self.extra.len(),
+                got: extra_targets.len(),
+            });
         }
         // b_i = A_i δ_i − Lc[i,B]·x_B
         let b = sys.rhs(delta, x);
@@ -150,7 +163,10 @@ impl BilaplacianLowpass {
         for (i, &a) in areas.iter().enumerate() {
             trip.push((i, i, a));
         }
-        Ok(BilaplacianLowpass { solver: SpdSolver::new(n, &trip)?, areas })
+        Ok(BilaplacianLowpass {
+            solver: SpdSolver::new(n, &trip)?,
+            areas,
+        })
     }
 
     pub fn apply(&self, field: &[Vec3]) -> Result<Vec<Vec3>, SolveError> {
@@ -188,7 +204,11 @@ mod tests {
         let (pos, topo, free) = bumpy_grid();
         let delta = laplacian_coordinates(&pos, &topo);
         let rec = Reconstruction::new(cotan_dirichlet_system(&pos, &topo, &free), 0.0, Vec::new()).unwrap();
-        let mut x: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { Vec3::new(5.0, -1.0, 3.0) } else { *p }).collect();
+        let mut x: Vec<Vec3> = pos
+            .iter()
+            .zip(&free)
+            .map(|(p, &f)| if f { Vec3::new(5.0, -1.0, 3.0) } else { *p })
+            .collect();
         let far = vec![Vec3::new(100.0, 100.0, 100.0); pos.len()];
         rec.solve(&delta, &far, &[], &mut x).unwrap();
         assert!(max_error(&x, &pos) < 1e-8, "round trip error {}", max_error(&x, &pos));
@@ -204,9 +224,16 @@ mod tests {
         let (pos, topo, free) = bumpy_grid();
         let zero = vec![Vec3::zeros(); pos.len()];
         // anchors: the boundary lifted by 1; reference: the flat grid at z = 0
-        let anchored: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { *p } else { Vec3::new(p.x, p.y, 1.0) }).collect();
+        let anchored: Vec<Vec3> = pos
+            .iter()
+            .zip(&free)
+            .map(|(p, &f)| if f { *p } else { Vec3::new(p.x, p.y, 1.0) })
+            .collect();
         let flat: Vec<Vec3> = pos.iter().map(|p| Vec3::new(p.x, p.y, 0.0)).collect();
-        let centre = pos.iter().position(|p| (p.x - 20.0).abs() < 1e-9 && (p.y - 20.0).abs() < 1e-9).unwrap();
+        let centre = pos
+            .iter()
+            .position(|p| (p.x - 20.0).abs() < 1e-9 && (p.y - 20.0).abs() < 1e-9)
+            .unwrap();
         let mut heights = Vec::new();
         for mu in [0.0, 1e-4, 1e-2, 1.0] {
             let rec = Reconstruction::new(cotan_dirichlet_system(&flat, &topo, &free), mu, Vec::new()).unwrap();
@@ -215,8 +242,14 @@ mod tests {
             heights.push(x[centre].z);
         }
         assert!((heights[0] - 1.0).abs() < 1e-8, "membrane over anchors at 1: {heights:?}");
-        assert!(heights[1] > 0.1 && heights[1] < 0.9, "μ = 1e-4 should keep part of the lift: {heights:?}");
-        assert!(heights[2].abs() < 0.05 && heights[3].abs() < 0.01, "a strong pull keeps the reference: {heights:?}");
+        assert!(
+            heights[1] > 0.1 && heights[1] < 0.9,
+            "μ = 1e-4 should keep part of the lift: {heights:?}"
+        );
+        assert!(
+            heights[2].abs() < 0.05 && heights[3].abs() < 0.01,
+            "a strong pull keeps the reference: {heights:?}"
+        );
     }
 
     /// An extra row's target is met when it is consistent with the mesh: the loop rows of the
@@ -241,13 +274,19 @@ mod tests {
             }
             let value: Vec3 = entries.iter().map(|&(u, w)| pos[u as usize] * w).sum();
             targets.push(value);
-            rows.push(ExtraRow { entries, weight: 1.0 / areas[v as usize] });
+            rows.push(ExtraRow {
+                entries,
+                weight: 1.0 / areas[v as usize],
+            });
         }
         let rec = Reconstruction::new(cotan_dirichlet_system(&pos, &topo, &free), 0.0, rows).unwrap();
         let mut x: Vec<Vec3> = pos.iter().zip(&free).map(|(p, &f)| if f { Vec3::zeros() } else { *p }).collect();
         rec.solve(&delta, &pos, &targets, &mut x).unwrap();
         assert!(max_error(&x, &pos) < 1e-8, "round trip error {}", max_error(&x, &pos));
-        assert!(rec.solve(&delta, &pos, &targets[..1], &mut x).is_err(), "a missing target is an error");
+        assert!(
+            rec.solve(&delta, &pos, &targets[..1], &mut x).is_err(),
+            "a missing target is an error"
+        );
     }
 
     /// The low-pass has gain 1 at wavenumber 0 and `1/(1 + t·k⁴)` for a wave: on the grid a

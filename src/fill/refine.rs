@@ -33,7 +33,12 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        RefineParams { density: std::f64::consts::SQRT_2, max_rounds: 64, max_vertices: 4_000_000, delaunay_input: false }
+        RefineParams {
+            density: std::f64::consts::SQRT_2,
+            max_rounds: 64,
+            max_vertices: 4_000_000,
+            delaunay_input: false,
+        }
     }
 }
 
@@ -59,7 +64,11 @@ pub enum RefineError {
 /// round and every 4,096 triangles).
 pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn() -> bool) -> Result<usize, RefineError> {
     let mut opp = build_opposites(&patch.triangles).map_err(RefineError::Patch)?;
-    let mut stack: Vec<u32> = if params.delaunay_input { (0..opp.len() as u32).collect() } else { Vec::new() };
+    let mut stack: Vec<u32> = if params.delaunay_input {
+        (0..opp.len() as u32).collect()
+    } else {
+        Vec::new()
+    };
     flip_until_delaunay(patch, &mut opp, &mut stack);
     let mut rounds = 0;
     while rounds < params.max_rounds {
@@ -80,17 +89,22 @@ pub fn refine_patch(patch: &mut Patch, params: &RefineParams, canceled: &dyn Fn(
             // A (near-)degenerate triangle (collinear corners, e.g. along a crack) is never
             // split: its centroid would make zero-area faces that no solve can place.
             let area2 = (p[1] - p[0]).cross(&(p[2] - p[0])).norm();
-            let split = area2 > 1e-6 * sc * sc && (0..3).all(|i| {
-                let d = params.density * (c - p[i]).norm();
-                d > sc && d > patch.sigma[t[i] as usize]
-            });
+            let split = area2 > 1e-6 * sc * sc
+                && (0..3).all(|i| {
+                    let d = params.density * (c - p[i]).norm();
+                    d > sc && d > patch.sigma[t[i] as usize]
+                });
             if split {
                 split_any = true;
                 patch.positions.push(c);
                 patch.sigma.push(sc);
                 split_face(patch, &mut opp, f as u32, (patch.positions.len() - 1) as u32);
                 // Liepa relaxes the three original edges right away.
-                stack.extend_from_slice(&[3 * f as u32, 3 * (patch.triangles.len() as u32 - 2), 3 * (patch.triangles.len() as u32 - 1)]);
+                stack.extend_from_slice(&[
+                    3 * f as u32,
+                    3 * (patch.triangles.len() as u32 - 2),
+                    3 * (patch.triangles.len() as u32 - 1),
+                ]);
                 flip_until_delaunay(patch, &mut opp, &mut stack);
             }
         }

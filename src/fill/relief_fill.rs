@@ -10,9 +10,9 @@ use nalgebra::Matrix2;
 
 use super::coarse::coarse_surface;
 use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
-use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
+use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::seam::{SeamDomain, reference_dihedral, repair_seam_kinks, rim_percentile, sharpen_rim};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
@@ -69,7 +69,13 @@ pub fn relief_fill(
         .faces
         .iter()
         .map(|f| {
-            let p = f.map(|v| if v >= patch.base { patch.new_positions[(v - patch.base) as usize] } else { mesh.positions[v as usize] });
+            let p = f.map(|v| {
+                if v >= patch.base {
+                    patch.new_positions[(v - patch.base) as usize]
+                } else {
+                    mesh.positions[v as usize]
+                }
+            });
             0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm()
         })
         .sum();
@@ -77,13 +83,28 @@ pub fn relief_fill(
     // The exemplar band must hold whole signature windows between the hole and the rim.
     let loop_unit = {
         let n = loop_vertices.len();
-        (0..n).map(|i| (mesh.positions[loop_vertices[(i + 1) % n] as usize] - mesh.positions[loop_vertices[i] as usize]).norm()).sum::<f64>() / n as f64
+        (0..n)
+            .map(|i| (mesh.positions[loop_vertices[(i + 1) % n] as usize] - mesh.positions[loop_vertices[i] as usize]).norm())
+            .sum::<f64>()
+            / n as f64
     };
     let min_radius = 2.0 * (params.signature.size - 1) as f64 * loop_unit;
-    let (dom, warns) = offset_domain(mesh, topo, loop_vertices, &patch.new_positions, &patch.faces, fill_area, params.offset_radius, min_radius)
-        .map_err(|e| e.to_string())?;
+    let (dom, warns) = offset_domain(
+        mesh,
+        topo,
+        loop_vertices,
+        &patch.new_positions,
+        &patch.faces,
+        fill_area,
+        params.offset_radius,
+        min_radius,
+    )
+    .map_err(|e| e.to_string())?;
     patch.warnings.extend(warns);
-    times.push(StageTime { stage: Stage::Offset.name(), seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Offset.name(),
+        seconds: t.elapsed().as_secs_f64(),
+    });
     let nr = dom.n_region;
     let nd = dom.positions.len();
     let unit = {
@@ -94,16 +115,24 @@ pub fn relief_fill(
 
     let t = begin(Stage::Smooth)?;
     let s = coarse_surface(&dom, &params.smoothing, window).map_err(|e| e.to_string())?;
-    times.push(StageTime { stage: Stage::Smooth.name(), seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Smooth.name(),
+        seconds: t.elapsed().as_secs_f64(),
+    });
 
     let t = begin(Stage::Laplacian)?;
     let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
     let (delta_o, g1) = laplacian_coordinates_guarded(&dom.positions[..nr], &region_topo);
     let (delta_s, g2) = laplacian_coordinates_guarded(&s, &dom.topology);
     if g1 + g2 > 0 {
-        patch.warnings.push(format!("{} near-degenerate triangle(s) guarded in the Laplacians", g1 + g2));
+        patch
+            .warnings
+            .push(format!("{} near-degenerate triangle(s) guarded in the Laplacians", g1 + g2));
     }
-    times.push(StageTime { stage: Stage::Laplacian.name(), seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Laplacian.name(),
+        seconds: t.elapsed().as_secs_f64(),
+    });
 
     // The high-pass and the reconstruction solve systems that depend on S alone: they are
     // factored on a second thread while the parameterization and the synthesis run (their
@@ -138,7 +167,12 @@ pub fn relief_fill(
             let sys = cotan_dirichlet_system(s, topo, &free);
             std::thread::Builder::new()
                 .name("meshmend-factor".into())
-                .spawn_scoped(scope, move || (BilaplacianLowpass::new(s, topo, 1.0 / kc.powi(4)), Reconstruction::new(sys, mu, seam_rows)))
+                .spawn_scoped(scope, move || {
+                    (
+                        BilaplacianLowpass::new(s, topo, 1.0 / kc.powi(4)),
+                        Reconstruction::new(sys, mu, seam_rows),
+                    )
+                })
                 .map_err(|e| format!("could not start the factorization thread: {e}"))?
         };
         let t = begin(Stage::Parameterize)?;
@@ -147,7 +181,10 @@ pub fn relief_fill(
         let frames = tangent_frames_with_normals(&normals, &s, &dom.topology, &uv);
         let jac = jacobian_world_to_uv(&normals, &s, &dom.topology, &uv);
         let jac2: Vec<Matrix2<f64>> = frames.iter().zip(&jac).map(|(f, j)| jacobian_in_frame(f, j)).collect();
-        times.push(StageTime { stage: Stage::Parameterize.name(), seconds: t.elapsed().as_secs_f64() });
+        times.push(StageTime {
+            stage: Stage::Parameterize.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
 
         let t = begin(Stage::Synthesize)?;
         let mut state = vec![ReliefState::Known; nd];
@@ -166,15 +203,33 @@ pub fn relief_fill(
             }
         }
         let relief: Vec<Vec3> = (0..nd)
-            .map(|v| if state[v] == ReliefState::Known { frames[v] * (delta_o[v] - delta_s[v]) } else { Vec3::zeros() })
+            .map(|v| {
+                if state[v] == ReliefState::Known {
+                    frames[v] * (delta_o[v] - delta_s[v])
+                } else {
+                    Vec3::zeros()
+                }
+            })
             .collect();
         let (spiral, ring) = hole_rings(&dom);
-        let order = if loop_syn { dom.hole_loop.iter().copied().chain(spiral).collect() } else { spiral };
+        let order = if loop_syn {
+            dom.hole_loop.iter().copied().chain(spiral).collect()
+        } else {
+            spiral
+        };
         // A narrow region (a small hole, a surface that runs out) may hold no complete window of
         // the requested size: shrink the window, and say so.
         let mut signature = params.signature.clone();
         let synth = loop {
-            let input = SynthesisInput { topo: &dom.topology, uv: &uv, jacobians: &jac2, relief: relief.clone(), state: state.clone(), ring: &ring, unit };
+            let input = SynthesisInput {
+                topo: &dom.topology,
+                uv: &uv,
+                jacobians: &jac2,
+                relief: relief.clone(),
+                state: state.clone(),
+                ring: &ring,
+                unit,
+            };
             match synthesize(input, &signature, params.search, params.order, &order, canceled) {
                 Err(SynthesisError::NoExemplar(n)) if n > 3 => {
                     signature.size = n - 2;
@@ -186,7 +241,10 @@ pub fn relief_fill(
                 other => break other.map_err(|e| e.to_string())?,
             }
         };
-        times.push(StageTime { stage: Stage::Synthesize.name(), seconds: t.elapsed().as_secs_f64() });
+        times.push(StageTime {
+            stage: Stage::Synthesize.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
 
         // Net sources in the synthesized relief (half a dome copied next to the other half of
         // another) integrate into a broad bulge or dip: remove the relief's low-pass deviation
@@ -198,9 +256,19 @@ pub fn relief_fill(
         let reconstruction = reconstruction.map_err(|e| format!("reconstruction: {e}"))?;
         let mut synth_relief = synth.relief.clone();
         {
-            let (sum, count) = (0..nd).filter(|&v| state[v] == ReliefState::Known).fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
+            let (sum, count) = (0..nd)
+                .filter(|&v| state[v] == ReliefState::Known)
+                .fold((Vec3::zeros(), 0usize), |(a, c), v| (a + synth_relief[v], c + 1));
             let mean = if count > 0 { sum / count as f64 } else { Vec3::zeros() };
-            let dev: Vec<Vec3> = (0..nd).map(|v| if state[v] == ReliefState::Invalid { Vec3::zeros() } else { synth_relief[v] - mean }).collect();
+            let dev: Vec<Vec3> = (0..nd)
+                .map(|v| {
+                    if state[v] == ReliefState::Invalid {
+                        Vec3::zeros()
+                    } else {
+                        synth_relief[v] - mean
+                    }
+                })
+                .collect();
             let low = lowpass.apply(&dev).map_err(|e| format!("relief low-pass: {e}"))?;
             for v in nr..nd {
                 synth_relief[v] -= low[v];
@@ -213,17 +281,33 @@ pub fn relief_fill(
                 // The loop's relief (the target of the seam rows): the mean of its neighbours',
                 // the surface's on one side and the synthesized on the other.
                 for &l in &dom.hole_loop {
-                    let nb: Vec<u32> = dom.topology.neighbors(l).into_iter().filter(|&u| state[u as usize] != ReliefState::Invalid).collect();
+                    let nb: Vec<u32> = dom
+                        .topology
+                        .neighbors(l)
+                        .into_iter()
+                        .filter(|&u| state[u as usize] != ReliefState::Invalid)
+                        .collect();
                     if !nb.is_empty() {
                         synth_relief[l as usize] = nb.iter().map(|&u| synth_relief[u as usize]).sum::<Vec3>() / nb.len() as f64;
                     }
                 }
             }
         }
-        times.push(StageTime { stage: Stage::Highpass.name(), seconds: t.elapsed().as_secs_f64() });
+        times.push(StageTime {
+            stage: Stage::Highpass.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
         // Reconstruction (DESIGN §2.8): δ = δS + Mᵀ·R on the hole, O's region fixed, weights from S.
         let t = begin(Stage::Reconstruct)?;
-        let delta: Vec<Vec3> = (0..nd).map(|v| if v >= nr { delta_s[v] + frames[v].transpose() * synth_relief[v] } else { Vec3::zeros() }).collect();
+        let delta: Vec<Vec3> = (0..nd)
+            .map(|v| {
+                if v >= nr {
+                    delta_s[v] + frames[v].transpose() * synth_relief[v]
+                } else {
+                    Vec3::zeros()
+                }
+            })
+            .collect();
         // Reference low-pass surface: the coarse fill itself. (Carrying it to O's boundary with
         // the harmonic extension of O − S would spread the loop's mean relief over the whole hole:
         // a loop that runs between sparse domes would sink the fill to the domes' base.) Near
@@ -236,8 +320,13 @@ pub fn relief_fill(
             .map(|&(l, a)| (delta_s[l as usize] + frames[l as usize].transpose() * synth_relief[l as usize]) * a)
             .collect();
         let mut x = dom.positions.clone();
-        reconstruction.solve(&delta, reference, &seam_targets, &mut x).map_err(|e| format!("reconstruction: {e}"))?;
-        times.push(StageTime { stage: Stage::Reconstruct.name(), seconds: t.elapsed().as_secs_f64() });
+        reconstruction
+            .solve(&delta, reference, &seam_targets, &mut x)
+            .map_err(|e| format!("reconstruction: {e}"))?;
+        times.push(StageTime {
+            stage: Stage::Reconstruct.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
         Ok((normals, ring, x, synth, state))
     })?;
 
@@ -263,12 +352,18 @@ pub fn relief_fill(
             let exemplar: Vec<bool> = state.iter().map(|&st| st == ReliefState::Known).collect();
             match_relief_heights(&frame, &mut x, &exemplar);
         }
-        times.push(StageTime { stage: Stage::Heights.name(), seconds: t.elapsed().as_secs_f64() });
+        times.push(StageTime {
+            stage: Stage::Heights.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
     }
 
     let t = begin(Stage::Relax)?;
     relax_tangential(&mut x, &dom.topology, nr, params.smoothing.relax_iterations);
-    times.push(StageTime { stage: Stage::Relax.name(), seconds: t.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Relax.name(),
+        seconds: t.elapsed().as_secs_f64(),
+    });
 
     // A rim smoother than the surface's own edges near the hole takes back part of its first
     // ring's copied heights; rim edges sharper than them are faired toward it.
@@ -289,11 +384,19 @@ pub fn relief_fill(
             sharpened = sharpen_rim(&seam_domain, &mut x, &withheld, limit);
         }
         faired_edges = repair_seam_kinks(&seam_domain, &mut x, limit).map_err(|e| format!("seam repair: {e}"))?;
-        times.push(StageTime { stage: Stage::Seam.name(), seconds: t.elapsed().as_secs_f64() });
+        times.push(StageTime {
+            stage: Stage::Seam.name(),
+            seconds: t.elapsed().as_secs_f64(),
+        });
     }
     let rim = reference
         .zip(rim_percentile(&seam_domain, &x))
-        .map(|(surroundings_deg, rim_deg)| RimReport { surroundings_deg, rim_deg, sharpened, faired_edges });
+        .map(|(surroundings_deg, rim_deg)| RimReport {
+            surroundings_deg,
+            rim_deg,
+            sharpened,
+            faired_edges,
+        });
 
     patch.new_positions.copy_from_slice(&x[nr..]);
     patch.stage_times.extend(times);
@@ -302,7 +405,13 @@ pub fn relief_fill(
         relief: synth.relief.clone(),
     });
     Ok((
-        ReliefInfo { offset_radius: dom.radius, area_ratio: dom.area_ratio, exemplars: synth.exemplars, domain_vertices: nd, rim },
+        ReliefInfo {
+            offset_radius: dom.radius,
+            area_ratio: dom.area_ratio,
+            exemplars: synth.exemplars,
+            domain_vertices: nd,
+            rim,
+        },
         debug,
     ))
 }

@@ -171,7 +171,9 @@ pub fn sharpen_rim(d: &SeamDomain<'_>, x: &mut [Vec3], sharpen: &[Vec3], referen
     if now >= target {
         return 0.0;
     }
-    let first_ring: Vec<usize> = (d.n_region..x.len()).filter(|&v| d.ring[v] == 1 && sharpen[v] != Vec3::zeros()).collect();
+    let first_ring: Vec<usize> = (d.n_region..x.len())
+        .filter(|&v| d.ring[v] == 1 && sharpen[v] != Vec3::zeros())
+        .collect();
     if first_ring.is_empty() {
         return 0.0;
     }
@@ -228,7 +230,13 @@ pub fn repair_seam_kinks(d: &SeamDomain<'_>, x: &mut [Vec3], limit: f64) -> Resu
         let taper = 1.0 - (r - 1) as f64 / BAND_RINGS as f64;
         for v in nr..nd {
             if d.ring[v] == r {
-                let m = d.topo.neighbors(v as u32).into_iter().filter(|&u| d.ring[u as usize] == r - 1).map(|u| w[u as usize]).fold(0.0, f64::max);
+                let m = d
+                    .topo
+                    .neighbors(v as u32)
+                    .into_iter()
+                    .filter(|&u| d.ring[u as usize] == r - 1)
+                    .map(|u| w[u as usize])
+                    .fold(0.0, f64::max);
                 w[v] = w[v].max(m * taper);
             }
         }
@@ -275,7 +283,11 @@ mod tests {
             let mut touches_fill = vec![false; n];
             for f in &lattice.faces {
                 for &v in f {
-                    if in_fill(f) { touches_fill[v as usize] = true } else { touches_region[v as usize] = true }
+                    if in_fill(f) {
+                        touches_fill[v as usize] = true
+                    } else {
+                        touches_region[v as usize] = true
+                    }
                 }
             }
             let fill_vertex: Vec<bool> = (0..n).map(|v| touches_fill[v] && !touches_region[v]).collect();
@@ -293,9 +305,20 @@ mod tests {
                 }
             }
             let nr = fill_vertex.iter().filter(|&&f| !f).count();
-            let mut faces: Vec<[u32; 3]> = lattice.faces.iter().filter(|f| !in_fill(f)).map(|f| f.map(|v| new_index[v as usize])).collect();
+            let mut faces: Vec<[u32; 3]> = lattice
+                .faces
+                .iter()
+                .filter(|f| !in_fill(f))
+                .map(|f| f.map(|v| new_index[v as usize]))
+                .collect();
             let n_region_faces = faces.len();
-            faces.extend(lattice.faces.iter().filter(|f| in_fill(f)).map(|f| f.map(|v| new_index[v as usize])));
+            faces.extend(
+                lattice
+                    .faces
+                    .iter()
+                    .filter(|f| in_fill(f))
+                    .map(|f| f.map(|v| new_index[v as usize])),
+            );
             let topo = Topology::build(positions.len(), &faces).expect("manifold");
             let hole_loop: Vec<u32> = (0..nr as u32).filter(|&v| touches_fill[old_index[v as usize]]).collect();
             let mut ring = vec![usize::MAX; positions.len()];
@@ -311,7 +334,15 @@ mod tests {
                     }
                 }
             }
-            Disk { positions, faces, n_region_faces, topo, nr, hole_loop, ring }
+            Disk {
+                positions,
+                faces,
+                n_region_faces,
+                topo,
+                nr,
+                hole_loop,
+                ring,
+            }
         }
 
         fn domain(&self) -> SeamDomain<'_> {
@@ -333,7 +364,12 @@ mod tests {
     fn assert_only_rings_moved(disk: &Disk, before: &[Vec3], after: &[Vec3], rings: std::ops::RangeInclusive<usize>) {
         for v in 0..after.len() {
             if v < disk.nr || !rings.contains(&disk.ring[v]) {
-                assert_eq!(after[v].map(f64::to_bits), before[v].map(f64::to_bits), "vertex {v} (ring {}) moved", disk.ring[v]);
+                assert_eq!(
+                    after[v].map(f64::to_bits),
+                    before[v].map(f64::to_bits),
+                    "vertex {v} (ring {}) moved",
+                    disk.ring[v]
+                );
             }
         }
     }
@@ -378,8 +414,21 @@ mod tests {
         let before = disk.positions.clone();
         let reference = super::reference_dihedral(&d, &before).expect("region edges");
         let rim = super::rim_percentile(&d, &before).expect("rim edges");
-        assert!(reference > 10.0 && rim < 0.5 * reference, "rim {rim:.1}° against the crease's {reference:.1}°");
-        let lift = |h: f64| -> Vec<Vec3> { (0..before.len()).map(|v| if v >= disk.nr && disk.ring[v] == 1 { Vec3::z() * h } else { Vec3::zeros() }).collect() };
+        assert!(
+            reference > 10.0 && rim < 0.5 * reference,
+            "rim {rim:.1}° against the crease's {reference:.1}°"
+        );
+        let lift = |h: f64| -> Vec<Vec3> {
+            (0..before.len())
+                .map(|v| {
+                    if v >= disk.nr && disk.ring[v] == 1 {
+                        Vec3::z() * h
+                    } else {
+                        Vec3::zeros()
+                    }
+                })
+                .collect()
+        };
         let target = super::SHARPEN_TARGET * reference;
         let withheld = lift(1.0);
         let mut x = before.clone();
@@ -395,7 +444,10 @@ mod tests {
         assert!(super::rim_percentile(&d, &y).expect("rim edges") < target, "a weaker lift would do");
         assert_only_rings_moved(&disk, &before, &x, 1..=1);
         for v in disk.nr..x.len() {
-            assert!((x[v] - (before[v] + withheld[v] * s)).norm() < 1e-12, "vertex {v} moved along its share of the lift");
+            assert!(
+                (x[v] - (before[v] + withheld[v] * s)).norm() < 1e-12,
+                "vertex {v} moved along its share of the lift"
+            );
         }
         let mut z = before.clone();
         assert_eq!(sharpen_rim(&d, &mut z, &lift(1e-4), reference), 1.0);

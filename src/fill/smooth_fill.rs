@@ -6,8 +6,8 @@ use super::fair::{FairError, fair_patch, fair_patch_curvature};
 use super::refine::{Patch, RefineError, RefineParams, refine_patch};
 use super::triangulate::{TriangulateParams, triangulate_hole};
 use super::{Stage, StageTime};
-use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
 
 /// Parameters of the smooth fill.
 #[derive(Clone, Debug, Default)]
@@ -28,8 +28,14 @@ impl SmoothFillParams {
     /// gain, so the relief mode keeps the layout it was measured with.
     pub fn relief_patch(continuity: Continuity) -> Self {
         SmoothFillParams {
-            triangulate: TriangulateParams { max_dp_vertices: 96, curved_chords: false },
-            refine: RefineParams { delaunay_input: true, ..RefineParams::default() },
+            triangulate: TriangulateParams {
+                max_dp_vertices: 96,
+                curved_chords: false,
+            },
+            refine: RefineParams {
+                delaunay_input: true,
+                ..RefineParams::default()
+            },
             continuity,
         }
     }
@@ -86,15 +92,20 @@ pub fn smooth_fill(
     stage(Stage::Triangulate);
     let t0 = Instant::now();
     let pts: Vec<Vec3> = loop_vertices.iter().map(|&v| positions[v as usize]).collect();
-    let edge_normals: Vec<Vec3> =
-        loop_half_edges.iter().map(|&h| face_unit_normal(positions, faces[topo.face_of(h) as usize])).collect();
+    let edge_normals: Vec<Vec3> = loop_half_edges
+        .iter()
+        .map(|&h| face_unit_normal(positions, faces[topo.face_of(h) as usize]))
+        .collect();
     let vertex_normals: Vec<Vec3> = loop_vertices
         .iter()
         .map(|&v| {
-            let s: Vec3 = topo.vertex_faces(v).map(|f| {
-                let [a, b, c] = faces[f as usize].map(|i| positions[i as usize]);
-                (b - a).cross(&(c - a))
-            }).sum();
+            let s: Vec3 = topo
+                .vertex_faces(v)
+                .map(|f| {
+                    let [a, b, c] = faces[f as usize].map(|i| positions[i as usize]);
+                    (b - a).cross(&(c - a))
+                })
+                .sum();
             let l = s.norm();
             if l > 0.0 { s / l } else { s }
         })
@@ -102,8 +113,7 @@ pub fn smooth_fill(
     // Bridges: loop vertices already joined by a surface edge that is not a loop edge.
     let mut forbidden = std::collections::HashSet::new();
     {
-        let index_of: std::collections::HashMap<u32, u32> =
-            loop_vertices.iter().enumerate().map(|(i, &v)| (v, i as u32)).collect();
+        let index_of: std::collections::HashMap<u32, u32> = loop_vertices.iter().enumerate().map(|(i, &v)| (v, i as u32)).collect();
         for (i, &v) in loop_vertices.iter().enumerate() {
             for u in topo.neighbors(v) {
                 if let Some(&j) = index_of.get(&u) {
@@ -119,31 +129,41 @@ pub fn smooth_fill(
     if !forbidden.is_empty() {
         warnings.push(format!("{} surface edge(s) bridge the loop; the fill avoids them", forbidden.len()));
     }
-    let tri = triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate, canceled)
-        .ok_or(FairError::Canceled)?;
+    let tri =
+        triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate, canceled).ok_or(FairError::Canceled)?;
     if tri.splits > 0 {
         warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }
-    times.push(StageTime { stage: Stage::Triangulate.name(), seconds: t0.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Triangulate.name(),
+        seconds: t0.elapsed().as_secs_f64(),
+    });
 
     stage(Stage::Refine);
     let t1 = Instant::now();
     let mean_edge = (0..n).map(|i| (pts[(i + 1) % n] - pts[i]).norm()).sum::<f64>() / n as f64;
-    let mut sigma: Vec<f64> =
-        (0..n).map(|i| 0.5 * ((pts[(i + 1) % n] - pts[i]).norm() + (pts[i] - pts[(i + n - 1) % n]).norm())).collect();
+    let mut sigma: Vec<f64> = (0..n)
+        .map(|i| 0.5 * ((pts[(i + 1) % n] - pts[i]).norm() + (pts[i] - pts[(i + n - 1) % n]).norm()))
+        .collect();
     sigma.extend(std::iter::repeat_n(mean_edge, tri.extra_points.len()));
     let mut patch_positions = pts.clone();
     patch_positions.extend_from_slice(&tri.extra_points);
-    let mut patch = Patch { positions: patch_positions, sigma, triangles: tri.triangles };
-    refine_patch(&mut patch, &params.refine, canceled)
-        .map_err(|e| match e {
-            RefineError::Canceled => FairError::Canceled,
-            RefineError::Patch(e) => FairError::Solve(e),
-        })?;
+    let mut patch = Patch {
+        positions: patch_positions,
+        sigma,
+        triangles: tri.triangles,
+    };
+    refine_patch(&mut patch, &params.refine, canceled).map_err(|e| match e {
+        RefineError::Canceled => FairError::Canceled,
+        RefineError::Patch(e) => FairError::Solve(e),
+    })?;
     if canceled() {
         return Err(FairError::Canceled);
     }
-    times.push(StageTime { stage: Stage::Refine.name(), seconds: t1.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Refine.name(),
+        seconds: t1.elapsed().as_secs_f64(),
+    });
 
     // Local mesh for fairing: the patch plus every original face touching the loop.
     stage(Stage::Fair);
@@ -163,7 +183,11 @@ pub fn smooth_fill(
         let mut seen: std::collections::HashSet<u32> = loop_vertices.iter().copied().collect();
         let mut frontier: Vec<u32> = loop_vertices.to_vec();
         for _ in 0..2 {
-            let mut next: Vec<u32> = frontier.iter().flat_map(|&v| topo.neighbors(v)).filter(|&u| seen.insert(u)).collect();
+            let mut next: Vec<u32> = frontier
+                .iter()
+                .flat_map(|&v| topo.neighbors(v))
+                .filter(|&u| seen.insert(u))
+                .collect();
             next.sort_unstable();
             around.extend_from_slice(&next);
             frontier = next;
@@ -189,10 +213,19 @@ pub fn smooth_fill(
     if guarded > 0 {
         warnings.push(format!("{guarded} near-degenerate triangle(s) guarded in the fairing weights"));
     }
-    times.push(StageTime { stage: Stage::Fair.name(), seconds: t2.elapsed().as_secs_f64() });
+    times.push(StageTime {
+        stage: Stage::Fair.name(),
+        seconds: t2.elapsed().as_secs_f64(),
+    });
 
     // Map back: loop-local i < n → original vertex, n.. → new vertices.
-    let to_global = |i: u32| if (i as usize) < n { loop_vertices[i as usize] } else { base + (i - n as u32) };
+    let to_global = |i: u32| {
+        if (i as usize) < n {
+            loop_vertices[i as usize]
+        } else {
+            base + (i - n as u32)
+        }
+    };
     Ok(HolePatch {
         base,
         new_positions: local_positions[n..np].to_vec(),

@@ -27,8 +27,8 @@ use nalgebra::{Matrix2, Vector2};
 use rayon::prelude::*;
 
 use super::params::{Metric, Order, Search, Signature};
-use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
 
 /// What is known about a vertex's relief.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,7 +107,10 @@ struct SignatureTable {
 
 impl SignatureTable {
     fn new(ns: usize) -> Self {
-        SignatureTable { stride: ns.div_ceil(LANES) * LANES, data: Vec::new() }
+        SignatureTable {
+            stride: ns.div_ceil(LANES) * LANES,
+            data: Vec::new(),
+        }
     }
 
     /// Appends one signature (`None`: an unknown sample, stored as zeros).
@@ -215,8 +218,7 @@ pub fn synthesize(
     let half = (n / 2) as i32;
     let k = params.k;
     let nv = input.uv.len();
-    let tree: ImmutableKdTree<f64, 2> =
-        ImmutableKdTree::new_from_slice(input.uv).map_err(|e| SynthesisError::Tree(format!("{e:?}")))?;
+    let tree: ImmutableKdTree<f64, 2> = ImmutableKdTree::new_from_slice(input.uv).map_err(|e| SynthesisError::Tree(format!("{e:?}")))?;
     let offsets: Vec<(f64, f64)> = (-half..=half)
         .flat_map(|b| (-half..=half).map(move |a| (a, b)))
         .filter(|&(a, b)| a != 0 || b != 0)
@@ -306,7 +308,10 @@ pub fn synthesize(
                 }
             }
             let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-30);
-            out.push(Some(Sample { h: h / ws, d: [d[0] / len, d[1] / len, d[2] / len] }));
+            out.push(Some(Sample {
+                h: h / ws,
+                d: [d[0] / len, d[1] / len, d[2] / len],
+            }));
         }
     };
 
@@ -338,8 +343,7 @@ pub fn synthesize(
     drop(known_windows);
     let ne = ex_vertex.len();
     let ex_uv: Vec<[f64; 2]> = ex_vertex.iter().map(|&v| input.uv[v as usize]).collect();
-    let ex_tree: ImmutableKdTree<f64, 2> =
-        ImmutableKdTree::new_from_slice(&ex_uv).map_err(|e| SynthesisError::Tree(format!("{e:?}")))?;
+    let ex_tree: ImmutableKdTree<f64, 2> = ImmutableKdTree::new_from_slice(&ex_uv).map_err(|e| SynthesisError::Tree(format!("{e:?}")))?;
     let (wn, wh) = match params.metric {
         Metric::Normal => (1.0f32, 0.0f32),
         Metric::Curvature => (0.0, 1.0),
@@ -356,7 +360,11 @@ pub fn synthesize(
         let cnt = q.known as f32;
         // (sum / cnt)·factor > bound ⇔ sum > bound·cnt / factor, up to rounding: the limit is
         // widened by a relative 1e-5 so that no candidate that could win is cut short.
-        let limit = if bound.is_finite() { bound / factor * cnt * (1.0 + 1e-5) } else { f32::INFINITY };
+        let limit = if bound.is_finite() {
+            bound / factor * cnt * (1.0 + 1e-5)
+        } else {
+            f32::INFINITY
+        };
         let Some(sum) = masked_distance(q, ex_sig.get(e), wn, wh_scaled, limit) else {
             return f32::INFINITY;
         };
@@ -378,7 +386,10 @@ pub fn synthesize(
         let mut hv: Vec<f32> = ex_vertex.iter().map(|&v| hs[v as usize]).collect();
         hv.sort_unstable_by(|a, b| a.total_cmp(b));
         let edges: Vec<f32> = (1..NB).map(|i| hv[(i * hv.len() / NB).min(hv.len() - 1)]).collect();
-        ex_vertex.iter().map(|&v| edges.partition_point(|&e| e <= hs[v as usize]) as u8).collect()
+        ex_vertex
+            .iter()
+            .map(|&v| edges.partition_point(|&e| e <= hs[v as usize]) as u8)
+            .collect()
     };
     let mut syn_count = [0u32; NB];
     let mut syn_total = 0u32;
@@ -421,19 +432,29 @@ pub fn synthesize(
     };
     let mut sources = vec![u32::MAX; nv];
     let mut evaluations = 0u64;
-    let hole_windows: Vec<Window> = hole_order.par_iter().map(|&v| window_of(v as usize, false).expect("incomplete windows are kept")).collect();
+    let hole_windows: Vec<Window> = hole_order
+        .par_iter()
+        .map(|&v| window_of(v as usize, false).expect("incomplete windows are kept"))
+        .collect();
     let is_hole_first_ring: Vec<bool> = hole_order
         .iter()
         .map(|&v| input.topo.neighbors(v).iter().any(|&u| state[u as usize] != ReliefState::Unknown))
         .collect();
     let mut sig = Vec::with_capacity(ns);
-    let mut query = Query { table: SignatureTable::new(ns), mask: Vec::new(), known: 0 };
+    let mut query = Query {
+        table: SignatureTable::new(ns),
+        mask: Vec::new(),
+        known: 0,
+    };
     let mut cands: Vec<usize> = Vec::new();
     let stride = (ne / GLOBAL_CANDIDATES).max(1);
     // Coherence candidate for v from a neighbour w with source s: s shifted by (v − w).
     let coherent = |v: u32, w: u32, s: u32| -> Option<usize> {
         let target = shifted_source(input.uv, input.jacobians, v, w, s)?;
-        let r = ex_tree.query(&[target.x, target.y]).nearest_one::<SquaredEuclidean<f64>>().execute();
+        let r = ex_tree
+            .query(&[target.x, target.y])
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute();
         Some(r.item as usize)
     };
     let exemplar_index_of = |v: u32| -> Option<usize> { ex_vertex.binary_search(&v).ok() };
@@ -519,7 +540,14 @@ pub fn synthesize(
         }
     }
     let votes = vote_core_relief(
-        &VoteDomain { topo: input.topo, uv: input.uv, jacobians: input.jacobians, ring: input.ring, known: &known_at_start, relief: &relief },
+        &VoteDomain {
+            topo: input.topo,
+            uv: input.uv,
+            jacobians: input.jacobians,
+            ring: input.ring,
+            known: &known_at_start,
+            relief: &relief,
+        },
         hole_order,
         &sources,
         half as usize,
@@ -528,7 +556,12 @@ pub fn synthesize(
     for (v, r) in votes {
         relief[v as usize] = r;
     }
-    Ok(Synthesis { relief, sources, exemplars: ne, distance_evaluations: evaluations })
+    Ok(Synthesis {
+        relief,
+        sources,
+        exemplars: ne,
+        distance_evaluations: evaluations,
+    })
 }
 
 /// Where vertex `v` lies as seen from its neighbour `w` copied from `s`: `s`'s (u, v) plus the
@@ -603,7 +636,9 @@ fn vote_core_relief(
             let (mut sum, mut count) = (Vec3::zeros(), 0usize);
             let mut nb = Vec::new();
             for &v in &near {
-                let Some(at) = shifted_source(d.uv, d.jacobians, u, v, sources[v as usize]) else { continue };
+                let Some(at) = shifted_source(d.uv, d.jacobians, u, v, sources[v as usize]) else {
+                    continue;
+                };
                 if !inside(&at) {
                     continue;
                 }
@@ -707,7 +742,10 @@ impl UvGrid {
         let n = ((uv.len() as f64).sqrt().ceil() as usize).clamp(1, 4096);
         let h = 1.0 / n as f64;
         let cell = |p: &[f64; 2]| {
-            let (i, j) = ((p[0] / h).floor().clamp(0.0, (n - 1) as f64) as usize, (p[1] / h).floor().clamp(0.0, (n - 1) as f64) as usize);
+            let (i, j) = (
+                (p[0] / h).floor().clamp(0.0, (n - 1) as f64) as usize,
+                (p[1] / h).floor().clamp(0.0, (n - 1) as f64) as usize,
+            );
             i + n * j
         };
         let mut count = vec![0u32; n * n + 1];
@@ -726,7 +764,13 @@ impl UvGrid {
             points[fill[c] as usize] = *p;
             fill[c] += 1;
         }
-        UvGrid { n, h, start: count, items, points }
+        UvGrid {
+            n,
+            h,
+            start: count,
+            items,
+            points,
+        }
     }
 
     /// Largest k the grid answers.
@@ -753,7 +797,10 @@ impl UvGrid {
             if i0 > i1 {
                 continue;
             }
-            let (a, b) = (self.start[(i0 + n * j) as usize] as usize, self.start[(i1 + n * j) as usize + 1] as usize);
+            let (a, b) = (
+                self.start[(i0 + n * j) as usize] as usize,
+                self.start[(i1 + n * j) as usize + 1] as usize,
+            );
             for (&u, q) in self.items[a..b].iter().zip(&self.points[a..b]) {
                 let d = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
                 // most points are farther than the current k-th: one comparison rejects them
@@ -777,10 +824,18 @@ impl UvGrid {
         let y0 = (cj - r) as f64 * self.h;
         let y1 = (cj + r + 1) as f64 * self.h;
         let mut rad = f64::INFINITY;
-        if ci - r > 0 { rad = rad.min(p[0] - x0); }
-        if ci + r < n - 1 { rad = rad.min(x1 - p[0]); }
-        if cj - r > 0 { rad = rad.min(p[1] - y0); }
-        if cj + r < n - 1 { rad = rad.min(y1 - p[1]); }
+        if ci - r > 0 {
+            rad = rad.min(p[0] - x0);
+        }
+        if ci + r < n - 1 {
+            rad = rad.min(x1 - p[0]);
+        }
+        if cj - r > 0 {
+            rad = rad.min(p[1] - y0);
+        }
+        if cj + r < n - 1 {
+            rad = rad.min(y1 - p[1]);
+        }
         best[k - 1].0 <= rad * rad
     }
 }
@@ -797,14 +852,27 @@ mod tests {
     /// copied the relief 25 steps to their right, a smooth analytic field; returns the pieces
     /// of a vote: topology, (u, v) = position / 60, Jacobians, rings, known flags, relief
     /// (copies in the hole), the hole's vertices and their sources.
-    fn shifted_hole() -> (Topology, Vec<[f64; 2]>, Vec<Matrix2<f64>>, Vec<usize>, Vec<bool>, Vec<Vec3>, Vec<u32>, Vec<u32>) {
+    fn shifted_hole() -> (
+        Topology,
+        Vec<[f64; 2]>,
+        Vec<Matrix2<f64>>,
+        Vec<usize>,
+        Vec<bool>,
+        Vec<Vec3>,
+        Vec<u32>,
+        Vec<u32>,
+    ) {
         let (nx, ny) = (60usize, 40usize);
         let m = square_grid(nx, ny, 1.0);
         let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
         let uv: Vec<[f64; 2]> = m.positions.iter().map(|p| [p.x / 60.0, p.y / 60.0]).collect();
         let jac = vec![Matrix2::identity() / 60.0; uv.len()];
         let field = |p: &Vec3| Vec3::new((0.7 * p.x).sin(), (0.5 * p.y).cos(), 0.2 * p.x);
-        let known: Vec<bool> = m.positions.iter().map(|p| ((p.x - 15.0).powi(2) + (p.y - 20.0).powi(2)).sqrt() > 8.0).collect();
+        let known: Vec<bool> = m
+            .positions
+            .iter()
+            .map(|p| ((p.x - 15.0).powi(2) + (p.y - 20.0).powi(2)).sqrt() > 8.0)
+            .collect();
         let id = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
         let mut sources = vec![u32::MAX; uv.len()];
         let mut hole = Vec::new();
@@ -816,7 +884,15 @@ mod tests {
                 }
             }
         }
-        let relief: Vec<Vec3> = (0..uv.len()).map(|v| if known[v] { field(&m.positions[v]) } else { field(&m.positions[sources[v] as usize]) }).collect();
+        let relief: Vec<Vec3> = (0..uv.len())
+            .map(|v| {
+                if known[v] {
+                    field(&m.positions[v])
+                } else {
+                    field(&m.positions[sources[v] as usize])
+                }
+            })
+            .collect();
         // rings: edge distance from the known vertices through the hole
         let mut ring: Vec<usize> = known.iter().map(|&k| if k { usize::MAX } else { 0 }).collect();
         let mut front: Vec<u32> = (0..uv.len() as u32).filter(|&v| known[v as usize]).collect();
@@ -840,7 +916,11 @@ mod tests {
     /// The 3 nearest (u, v) points by brute force, with inverse-squared-distance weights.
     fn brute_knn(uv: &[[f64; 2]]) -> impl Fn(Vector2<f64>, &mut Vec<(u32, f32)>) + Sync + '_ {
         move |p, out| {
-            let mut all: Vec<(f64, u32)> = uv.iter().enumerate().map(|(i, q)| ((q[0] - p.x).powi(2) + (q[1] - p.y).powi(2), i as u32)).collect();
+            let mut all: Vec<(f64, u32)> = uv
+                .iter()
+                .enumerate()
+                .map(|(i, q)| ((q[0] - p.x).powi(2) + (q[1] - p.y).powi(2), i as u32))
+                .collect();
             all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             out.extend(all[..3].iter().map(|&(d, i)| (i, (1.0 / d.max(1e-24)) as f32)));
         }
@@ -851,14 +931,25 @@ mod tests {
     #[test]
     fn coherent_copies_pass_the_vote_unchanged() {
         let (topo, uv, jac, ring, known, relief, hole, sources) = shifted_hole();
-        let d = VoteDomain { topo: &topo, uv: &uv, jacobians: &jac, ring: &ring, known: &known, relief: &relief };
+        let d = VoteDomain {
+            topo: &topo,
+            uv: &uv,
+            jacobians: &jac,
+            ring: &ring,
+            known: &known,
+            relief: &relief,
+        };
         let votes = vote_core_relief(&d, &hole, &sources, 3, &brute_knn(&uv));
         let core = hole.iter().filter(|&&v| ring[v as usize] > 3).count();
         assert!(core > 20, "{core} core vertices");
         assert_eq!(votes.len(), core);
         for (v, r) in votes {
             assert!(ring[v as usize] > 3);
-            assert!((r - relief[v as usize]).norm() < 1e-9, "vertex {v}: {r:?} vs {:?}", relief[v as usize]);
+            assert!(
+                (r - relief[v as usize]).norm() < 1e-9,
+                "vertex {v}: {r:?} vs {:?}",
+                relief[v as usize]
+            );
         }
     }
 
@@ -878,13 +969,27 @@ mod tests {
         let wrong = relief[u0 as usize];
         let error = (wrong - right).norm();
         assert!(error > 0.5, "the stray copy differs: {error}");
-        let d = VoteDomain { topo: &topo, uv: &uv, jacobians: &jac, ring: &ring, known: &known, relief: &relief };
+        let d = VoteDomain {
+            topo: &topo,
+            uv: &uv,
+            jacobians: &jac,
+            ring: &ring,
+            known: &known,
+            relief: &relief,
+        };
         let votes = vote_core_relief(&d, &hole, &sources, 3, &brute_knn(&uv));
         let voted = votes.iter().find(|x| x.0 == u0).unwrap().1;
-        assert!((voted - right).norm() < 0.1 * error, "voted {voted:?}, coherent {right:?}, stray {wrong:?}");
+        assert!(
+            (voted - right).norm() < 0.1 * error,
+            "voted {voted:?}, coherent {right:?}, stray {wrong:?}"
+        );
         for &(v, r) in &votes {
             if v != u0 {
-                assert!((r - relief[v as usize]).norm() < 0.1 * error, "neighbour {v} moved by {}", (r - relief[v as usize]).norm());
+                assert!(
+                    (r - relief[v as usize]).norm() < 0.1 * error,
+                    "neighbour {v} moved by {}",
+                    (r - relief[v as usize]).norm()
+                );
             }
         }
     }
@@ -895,7 +1000,10 @@ mod tests {
     fn most_context_first_follows_the_known_samples() {
         use ReliefState::{Known, Unknown};
         let state = [Known, Known, Unknown, Unknown, Unknown];
-        let w = |vs: &[u32]| Window { entries: vs.iter().map(|&v| (v, 1.0f32)).collect(), k: 1 };
+        let w = |vs: &[u32]| Window {
+            entries: vs.iter().map(|&v| (v, 1.0f32)).collect(),
+            k: 1,
+        };
         // ring order: vertices 2, 3, 4
         let windows = [w(&[3, 4]), w(&[0, 2]), w(&[0, 1])];
         let order = most_context_first(&windows, &[2, 3, 4], &state, 5);
@@ -919,7 +1027,10 @@ mod tests {
         let mut uv: Vec<[f64; 2]> = Vec::new();
         for j in 0..40 {
             for i in 0..40 {
-                uv.push([(i as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0, (j as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0]);
+                uv.push([
+                    (i as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0,
+                    (j as f64 + 0.5 + 0.3 * (rnd() - 0.5)) / 40.0,
+                ]);
             }
         }
         for _ in 0..200 {

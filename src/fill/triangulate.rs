@@ -27,7 +27,10 @@ pub struct TriangulateParams {
 
 impl Default for TriangulateParams {
     fn default() -> Self {
-        TriangulateParams { max_dp_vertices: 256, curved_chords: true }
+        TriangulateParams {
+            max_dp_vertices: 256,
+            curved_chords: true,
+        }
     }
 }
 
@@ -89,9 +92,7 @@ pub fn triangulate_hole(
             liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
             continue;
         }
-        let Some((a, b, inserted)) =
-            split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge)
-        else {
+        let Some((a, b, inserted)) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge) else {
             // no chord both crosses the hole and shrinks the loop (e.g. a zero-width crack):
             // solve this piece directly
             liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
@@ -256,11 +257,17 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &Has
             let k = i + gap;
             if !(i == 0 && k == n - 1) && is_forbidden(forbidden, ids[i], ids[k]) {
                 // no triangulation may use this diagonal
-                cost[idx(i, k)] = Cost { angle: f64::INFINITY, area: f64::INFINITY };
+                cost[idx(i, k)] = Cost {
+                    angle: f64::INFINITY,
+                    area: f64::INFINITY,
+                };
                 choice[idx(i, k)] = (i + 1) as u32;
                 continue;
             }
-            let mut best = Cost { angle: f64::INFINITY, area: f64::INFINITY };
+            let mut best = Cost {
+                angle: f64::INFINITY,
+                area: f64::INFINITY,
+            };
             let mut best_m = u32::MAX;
             let mut best_n = Vec3::zeros();
             for m in i + 1..k {
@@ -284,7 +291,10 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &Has
                         }
                     }
                 }
-                let c = Cost { angle, area: area + cost[idx(i, m)].area + cost[idx(m, k)].area };
+                let c = Cost {
+                    angle,
+                    area: area + cost[idx(i, m)].area + cost[idx(m, k)].area,
+                };
                 if c.better_than(best) || best_m == u32::MAX {
                     best = c;
                     best_m = m as u32;
@@ -315,7 +325,13 @@ mod tests {
 
     fn diagonal(tris: &[[u32; 3]]) -> (u32, u32) {
         // the one edge of a two-triangle quad that both triangles share
-        let edges = |t: &[u32; 3]| [(t[0].min(t[1]), t[0].max(t[1])), (t[1].min(t[2]), t[1].max(t[2])), (t[2].min(t[0]), t[2].max(t[0]))];
+        let edges = |t: &[u32; 3]| {
+            [
+                (t[0].min(t[1]), t[0].max(t[1])),
+                (t[1].min(t[2]), t[1].max(t[2])),
+                (t[2].min(t[0]), t[2].max(t[0])),
+            ]
+        };
         let a = edges(&tris[0]);
         let b = edges(&tris[1]);
         *a.iter().find(|e| b.contains(e)).expect("two triangles share the diagonal")
@@ -342,7 +358,12 @@ mod tests {
 
     #[test]
     fn forbidden_diagonal_is_never_used() {
-        let pts = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.2, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+        let pts = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.2, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
         let up = [Vec3::z(); 4];
         let free = triangulate_hole(&pts, &up, &up, &HashSet::new(), &TriangulateParams::default(), &|| false).unwrap();
         assert_eq!(free.triangles.len(), 2);

@@ -3,8 +3,8 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3};
 
-use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
 
 /// Area-weighted vertex normals, normalized: `Nᵢ ∝ Σ_f (b − a) × (c − a)` over the faces around
 /// `i` (each face's normal weighted by twice its area). Consistent with face orientation, so
@@ -111,7 +111,11 @@ fn any_tangent(n: &Vec3) -> Vec3 {
 fn frame_from(n: &Vec3, g: &Vec3) -> Matrix3<f64> {
     let gp = g - n * n.dot(g);
     let l = gp.norm();
-    let t = if l.is_finite() && l > 1e-12 * g.norm() && l > 1e-300 { gp / l } else { any_tangent(n) };
+    let t = if l.is_finite() && l > 1e-12 * g.norm() && l > 1e-300 {
+        gp / l
+    } else {
+        any_tangent(n)
+    };
     let b = n.cross(&t);
     Matrix3::from_rows(&[b.transpose(), n.transpose(), t.transpose()])
 }
@@ -129,12 +133,7 @@ pub fn tangent_frames(positions: &[Vec3], topo: &Topology, uv: &[[f64; 2]]) -> V
 }
 
 /// [`tangent_frames`] with precomputed unit vertex normals.
-pub fn tangent_frames_with_normals(
-    normals: &[Vec3],
-    positions: &[Vec3],
-    topo: &Topology,
-    uv: &[[f64; 2]],
-) -> Vec<Matrix3<f64>> {
+pub fn tangent_frames_with_normals(normals: &[Vec3], positions: &[Vec3], topo: &Topology, uv: &[[f64; 2]]) -> Vec<Matrix3<f64>> {
     let (gu, _) = vertex_uv_gradients(positions, topo, uv);
     normals.iter().zip(&gu).map(|(n, g)| frame_from(n, g)).collect()
 }
@@ -143,12 +142,7 @@ pub fn tangent_frames_with_normals(
 /// matrix `J` with rows `∇u`, `∇v` (area-averaged, projected onto the vertex tangent plane of
 /// `normals`), so that a small tangent step `Δx` maps to `Δ(u, v) ≈ J·Δx`. Combine with a frame
 /// through [`jacobian_in_frame`] to step along T and B. O(F).
-pub fn jacobian_world_to_uv(
-    normals: &[Vec3],
-    positions: &[Vec3],
-    topo: &Topology,
-    uv: &[[f64; 2]],
-) -> Vec<Matrix2x3<f64>> {
+pub fn jacobian_world_to_uv(normals: &[Vec3], positions: &[Vec3], topo: &Topology, uv: &[[f64; 2]]) -> Vec<Matrix2x3<f64>> {
     let (gu, gv) = vertex_uv_gradients(positions, topo, uv);
     normals
         .iter()

@@ -4,8 +4,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::mesh::topology::{NONE, Topology};
 use crate::mesh::Vec3;
+use crate::mesh::topology::{NONE, Topology};
 
 /// Heap entry ordered so that `BinaryHeap` pops the smallest distance first, ties broken by the
 /// smaller vertex index (deterministic settle order).

@@ -24,8 +24,8 @@
 //! the Dirichlet system of §2.8 stays SPD. Both cases count as *guarded* triangles, returned
 //! so that callers can report them (DESIGN §2.5: "guard … and report them").
 
-use crate::mesh::topology::{NONE, Topology};
 use crate::mesh::Vec3;
+use crate::mesh::topology::{NONE, Topology};
 
 use super::sparse::{SolveError, SpdSolver};
 
@@ -162,7 +162,13 @@ pub fn uniform_laplacian_coordinates(positions: &[Vec3], topo: &Topology) -> Vec
         count[b] += 1;
     }
     (0..n)
-        .map(|i| if count[i] > 0 { positions[i] - sum[i] / count[i] as f64 } else { Vec3::zeros() })
+        .map(|i| {
+            if count[i] > 0 {
+                positions[i] - sum[i] / count[i] as f64
+            } else {
+                Vec3::zeros()
+            }
+        })
         .collect()
 }
 
@@ -235,8 +241,12 @@ impl DirichletSystem {
     /// The right-hand side `A_I·δ_I − Lc[I,B]·x_B`, one entry per row. `delta` is read at free
     /// vertices and `positions` at fixed ones; both are indexed by vertex.
     pub fn rhs(&self, delta: &[Vec3], positions: &[Vec3]) -> Vec<Vec3> {
-        let mut r: Vec<Vec3> =
-            self.free_vertices.iter().zip(&self.areas).map(|(&v, &a)| delta[v as usize] * a).collect();
+        let mut r: Vec<Vec3> = self
+            .free_vertices
+            .iter()
+            .zip(&self.areas)
+            .map(|(&v, &a)| delta[v as usize] * a)
+            .collect();
         for &(row, b, val) in &self.coupling {
             r[row as usize] -= positions[b as usize] * val;
         }
@@ -245,12 +255,7 @@ impl DirichletSystem {
 
     /// Solves for the free vertices with `solver` (from [`DirichletSystem::solver`]) and writes
     /// them into `positions` (fixed vertices are read, never written).
-    pub fn solve_into(
-        &self,
-        solver: &SpdSolver,
-        delta: &[Vec3],
-        positions: &mut [Vec3],
-    ) -> Result<(), SolveError> {
+    pub fn solve_into(&self, solver: &SpdSolver, delta: &[Vec3], positions: &mut [Vec3]) -> Result<(), SolveError> {
         let rhs = self.rhs(delta, positions);
         let x = solver.solve(&rhs)?;
         for (&v, p) in self.free_vertices.iter().zip(x) {
@@ -262,11 +267,7 @@ impl DirichletSystem {
 
 /// Builds the [`DirichletSystem`] for the vertices with `is_free[v] == true` (length = vertex
 /// count), with weights and areas from `positions_for_weights` (S's geometry in §2.8). O(F).
-pub fn cotan_dirichlet_system(
-    positions_for_weights: &[Vec3],
-    topo: &Topology,
-    is_free: &[bool],
-) -> DirichletSystem {
+pub fn cotan_dirichlet_system(positions_for_weights: &[Vec3], topo: &Topology, is_free: &[bool]) -> DirichletSystem {
     let n = topo.vertex_count();
     let (w, guarded) = cotan_weights(positions_for_weights, topo);
     let all_areas = vertex_areas(positions_for_weights, topo);
@@ -306,5 +307,12 @@ pub fn cotan_dirichlet_system(
     }
     lower.extend(diag.iter().enumerate().map(|(i, &d)| (i, i, d)));
     let areas = free_vertices.iter().map(|&v| all_areas[v as usize]).collect();
-    DirichletSystem { row_of, free_vertices, lower, coupling, areas, guarded }
+    DirichletSystem {
+        row_of,
+        free_vertices,
+        lower,
+        coupling,
+        areas,
+        guarded,
+    }
 }

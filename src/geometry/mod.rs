@@ -16,18 +16,15 @@ pub mod laplacian;
 pub mod parameterize;
 pub mod sparse;
 
-pub use laplacian::{
-    COT_MAX, DirichletSystem, cotan_dirichlet_system, cotan_matrix_lower, cotan_weights,
-    laplacian_coordinates, laplacian_coordinates_guarded, uniform_laplacian_coordinates,
-    vertex_areas,
-};
 pub use frames::{
-    jacobian_in_frame, jacobian_world_to_uv, tangent_frames, tangent_frames_with_normals,
-    vertex_normals, vertex_uv_gradients,
+    jacobian_in_frame, jacobian_world_to_uv, tangent_frames, tangent_frames_with_normals, vertex_normals, vertex_uv_gradients,
 };
 pub use geodesic::{dijkstra, dijkstra_reached};
+pub use laplacian::{
+    COT_MAX, DirichletSystem, cotan_dirichlet_system, cotan_matrix_lower, cotan_weights, laplacian_coordinates,
+    laplacian_coordinates_guarded, uniform_laplacian_coordinates, vertex_areas,
+};
 pub use parameterize::{
-    ParamError, ParamStats, flipped_triangles, mean_value_unit_square,
-    mean_value_unit_square_with_stats, uv_triangle_orientations,
+    ParamError, ParamStats, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats, uv_triangle_orientations,
 };
 pub use sparse::{LuSolver, SolveError, SpdSolver, lu_solve};

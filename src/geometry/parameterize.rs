@@ -12,8 +12,8 @@
 //! becomes a zero-area triangle. Ear vertices are preferred as corners, which removes up to
 //! four of them; [`uv_triangle_orientations`] reports any left.
 
-use crate::mesh::topology::Topology;
 use crate::mesh::Vec3;
+use crate::mesh::topology::Topology;
 
 use super::sparse::{SolveError, lu_solve};
 
@@ -60,11 +60,7 @@ pub struct ParamStats {
 /// positive signed area in (u, v)). Every vertex must belong to a face, and no vertex off
 /// `outer` may lie on a boundary. All results are in `[0, 1]²` (clamped against rounding: the
 /// interior values are convex combinations). O(V) assembly plus one sparse LU.
-pub fn mean_value_unit_square(
-    positions: &[Vec3],
-    topo: &Topology,
-    outer: &[u32],
-) -> Result<Vec<[f64; 2]>, ParamError> {
+pub fn mean_value_unit_square(positions: &[Vec3], topo: &Topology, outer: &[u32]) -> Result<Vec<[f64; 2]>, ParamError> {
     mean_value_unit_square_with_stats(positions, topo, outer).map(|r| r.0)
 }
 
@@ -252,10 +248,18 @@ fn validate_loop(topo: &Topology, outer: &[u32]) -> Result<Vec<u32>, ParamError>
     }
     // A manifold boundary vertex has exactly one outgoing boundary half-edge, stored first.
     let boundary_next = |v: u32| -> Option<u32> {
-        if topo.is_boundary_vertex(v) { Some(topo.to(topo.vertex_half_edge(v))) } else { None }
+        if topo.is_boundary_vertex(v) {
+            Some(topo.to(topo.vertex_half_edge(v)))
+        } else {
+            None
+        }
     };
     let forward = boundary_next(outer[0]) == Some(outer[1]);
-    let lp: Vec<u32> = if forward { outer.to_vec() } else { outer.iter().rev().copied().collect() };
+    let lp: Vec<u32> = if forward {
+        outer.to_vec()
+    } else {
+        outer.iter().rev().copied().collect()
+    };
     for i in 0..b {
         let (a, c) = (lp[i], lp[(i + 1) % b]);
         if boundary_next(a) != Some(c) {

@@ -19,12 +19,12 @@
 //! semidefinite or indefinite matrices, singular matrices and non-finite solutions are all
 //! reported as [`SolveError`].
 
+use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::LltError as FaerLltError;
 use faer::sparse::linalg::LuError as FaerLuError;
 use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Mat, Side};
-use faer::linalg::solvers::Solve;
 
 use crate::mesh::Vec3;
 
@@ -67,11 +67,7 @@ pub enum SolveError {
 /// column by row: the bi-Laplacian systems arrive as ~30 duplicate-heavy triplets per row, and
 /// faer's generic constructor (an index sort that reads the triplets indirectly) spent more
 /// time here than in the factorization.
-fn build_matrix(
-    n: usize,
-    triplets: &[(usize, usize, f64)],
-    lower_only: bool,
-) -> Result<SparseColMat<usize, f64>, SolveError> {
+fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
     let mut col_start = vec![0usize; n + 1];
     for &(row, col, val) in triplets {
         if row >= n || col >= n {
@@ -168,8 +164,7 @@ impl SpdSolver {
         if n == 0 {
             return Ok(SpdSolver { n, llt: None });
         }
-        let symbolic = SymbolicLlt::try_new(a.symbolic(), Side::Lower)
-            .map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+        let symbolic = SymbolicLlt::try_new(a.symbolic(), Side::Lower).map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let llt = Llt::try_new_with_symbolic(symbolic, a.as_ref(), Side::Lower).map_err(|e| match e {
             FaerLltError::Numeric(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) => {
                 SolveError::NotPositiveDefinite { index }
@@ -189,7 +184,10 @@ impl SpdSolver {
     /// solution.
     pub fn solve(&self, rhs: &[Vec3]) -> Result<Vec<Vec3>, SolveError> {
         if rhs.len() != self.n {
-            return Err(SolveError::RhsSize { expected: self.n, got: rhs.len() });
+            return Err(SolveError::RhsSize {
+                expected: self.n,
+                got: rhs.len(),
+            });
         }
         let mut flat = Vec::with_capacity(3 * self.n);
         for c in 0..3 {
@@ -228,8 +226,7 @@ impl LuSolver {
         if n == 0 {
             return Ok(LuSolver { n, lu: None });
         }
-        let symbolic =
-            SymbolicLu::try_new(a.symbolic()).map_err(|e| SolveError::Backend(format!("{e:?}")))?;
+        let symbolic = SymbolicLu::try_new(a.symbolic()).map_err(|e| SolveError::Backend(format!("{e:?}")))?;
         let lu = Lu::try_new_with_symbolic(symbolic, a.as_ref()).map_err(|e| match e {
             FaerLuError::SymbolicSingular { index } => SolveError::Singular { index },
             FaerLuError::Generic(g) => SolveError::Backend(format!("{g:?}")),
@@ -260,12 +257,7 @@ impl LuSolver {
 /// (duplicates summed) for `k` column-major right-hand sides (`rhs[j·n + i]`). Used for the
 /// mean-value parameterization (DESIGN §2.6). Numerically singular matrices surface as
 /// [`SolveError::NonFiniteSolution`].
-pub fn lu_solve(
-    n: usize,
-    triplets: &[(usize, usize, f64)],
-    rhs: &[f64],
-    k: usize,
-) -> Result<Vec<f64>, SolveError> {
+pub fn lu_solve(n: usize, triplets: &[(usize, usize, f64)], rhs: &[f64], k: usize) -> Result<Vec<f64>, SolveError> {
     check_rhs(rhs, n * k)?;
     LuSolver::new(n, triplets)?.solve_columns(rhs, k)
 }

@@ -59,18 +59,43 @@ pub fn square_grid(nx: usize, ny: usize, step: f64) -> Mesh {
 pub fn icosphere(radius: f64, subdivisions: usize) -> Mesh {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut positions: Vec<Vec3> = [
-        (-1.0, t, 0.0), (1.0, t, 0.0), (-1.0, -t, 0.0), (1.0, -t, 0.0),
-        (0.0, -1.0, t), (0.0, 1.0, t), (0.0, -1.0, -t), (0.0, 1.0, -t),
-        (t, 0.0, -1.0), (t, 0.0, 1.0), (-t, 0.0, -1.0), (-t, 0.0, 1.0),
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
     ]
     .iter()
     .map(|&(x, y, z)| Vec3::new(x, y, z).normalize())
     .collect();
     let mut faces: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-        [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-        [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..subdivisions {
         let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
@@ -104,7 +129,12 @@ pub fn cut_hole(mesh: &Mesh, center: Vec3, radius: f64) -> Mesh {
 /// Removes every face with a vertex for which `inside` holds; drops unused vertices.
 pub fn cut_where(mesh: &Mesh, inside: impl Fn(Vec3) -> bool) -> Mesh {
     let gone: Vec<bool> = mesh.positions.iter().map(|&p| inside(p)).collect();
-    let faces: Vec<[u32; 3]> = mesh.faces.iter().copied().filter(|f| f.iter().all(|&v| !gone[v as usize])).collect();
+    let faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .copied()
+        .filter(|f| f.iter().all(|&v| !gone[v as usize]))
+        .collect();
     compact(mesh, faces)
 }
 
@@ -134,5 +164,9 @@ pub fn compact(mesh: &Mesh, faces: Vec<[u32; 3]>) -> Mesh {
         })
         .collect();
     let faces = faces.into_iter().map(|f| f.map(|v| new_index[v as usize])).collect();
-    Mesh { positions, faces, vertex_props }
+    Mesh {
+        positions,
+        faces,
+        vertex_props,
+    }
 }

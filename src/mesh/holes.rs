@@ -81,7 +81,11 @@ pub fn classify_outer(loops: &mut [BoundaryLoop], mesh_area: f64, fraction: f64)
     let largest = (0..loops.len()).max_by(|&a, &b| loops[a].area.total_cmp(&loops[b].area).then(b.cmp(&a)));
     let mut count = 0;
     for (i, l) in loops.iter_mut().enumerate() {
-        l.outer = if Some(i) == largest { l.area > fraction * mesh_area } else { l.area > mesh_area };
+        l.outer = if Some(i) == largest {
+            l.area > fraction * mesh_area
+        } else {
+            l.area > mesh_area
+        };
         count += l.outer as usize;
     }
     count

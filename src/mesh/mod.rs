@@ -70,7 +70,11 @@ pub struct Mesh {
 
 impl Mesh {
     pub fn new(positions: Vec<Vec3>, faces: Vec<[u32; 3]>) -> Self {
-        Mesh { positions, faces, vertex_props: Vec::new() }
+        Mesh {
+            positions,
+            faces,
+            vertex_props: Vec::new(),
+        }
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -106,10 +110,18 @@ impl Mesh {
             .map(|p| {
                 let mut values = Vec::with_capacity(p.values.len() + extra_vertices);
                 values.extend_from_slice(&p.values);
-                VertexProperty { name: p.name.clone(), kind: p.kind, values }
+                VertexProperty {
+                    name: p.name.clone(),
+                    kind: p.kind,
+                    values,
+                }
             })
             .collect();
-        Mesh { positions, faces, vertex_props }
+        Mesh {
+            positions,
+            faces,
+            vertex_props,
+        }
     }
 
     /// Total surface area.

@@ -53,15 +53,25 @@ impl Topology {
     /// named). Run [`orient_faces`] first to repair orientation where possible.
     pub fn build(vertex_count: usize, faces: &[[u32; 3]]) -> Result<Topology, TopologyError> {
         if vertex_count >= NONE as usize {
-            return Err(TopologyError::TooLarge { what: "vertex count", count: vertex_count });
+            return Err(TopologyError::TooLarge {
+                what: "vertex count",
+                count: vertex_count,
+            });
         }
         if faces.len() >= (NONE as usize) / 3 {
-            return Err(TopologyError::TooLarge { what: "face count", count: faces.len() });
+            return Err(TopologyError::TooLarge {
+                what: "face count",
+                count: faces.len(),
+            });
         }
         for (fi, f) in faces.iter().enumerate() {
             for &v in f {
                 if v as usize >= vertex_count {
-                    return Err(TopologyError::IndexOutOfRange { face: fi, index: v, vertex_count });
+                    return Err(TopologyError::IndexOutOfRange {
+                        face: fi,
+                        index: v,
+                        vertex_count,
+                    });
                 }
             }
             if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
@@ -104,7 +114,11 @@ impl Topology {
                     }
                 }
                 if same + twins > 2 {
-                    return Err(TopologyError::NonManifoldEdge { a: a.min(b), b: a.max(b), faces: same + twins });
+                    return Err(TopologyError::NonManifoldEdge {
+                        a: a.min(b),
+                        b: a.max(b),
+                        faces: same + twins,
+                    });
                 }
                 if same == 2 {
                     return Err(TopologyError::InconsistentOrientation {
@@ -146,7 +160,11 @@ impl Topology {
                 return Err(TopologyError::NonManifoldVertex { vertex: v, fans });
             }
         }
-        Ok(Topology { faces: faces.to_vec(), opposite, vertex_he })
+        Ok(Topology {
+            faces: faces.to_vec(),
+            opposite,
+            vertex_he,
+        })
     }
 
     pub fn vertex_count(&self) -> usize {
@@ -214,7 +232,11 @@ impl Topology {
     /// `prev` of the last item.
     pub fn outgoing(&self, v: u32) -> Outgoing<'_> {
         let start = self.vertex_he[v as usize];
-        Outgoing { topo: self, start, cur: start }
+        Outgoing {
+            topo: self,
+            start,
+            cur: start,
+        }
     }
 
     /// One-ring neighbours of `v` in fan order (on a boundary vertex both ends are included).
@@ -374,7 +396,11 @@ pub fn orient_faces(vertex_count: usize, faces: &mut [[u32; 3]]) -> Result<usize
             j += 1;
         }
         if j - i > 2 {
-            return Err(TopologyError::NonManifoldEdge { a: edges[i].0, b: edges[i].1, faces: j - i });
+            return Err(TopologyError::NonManifoldEdge {
+                a: edges[i].0,
+                b: edges[i].1,
+                faces: j - i,
+            });
         }
         if j - i == 2 && edges[i].2 != edges[i + 1].2 {
             adj[edges[i].2 as usize].push(edges[i + 1].2);

@@ -8,8 +8,8 @@
 //! is repaired by flipping faces, with a warning; non-manifold edges, bow-tie vertices and
 //! non-orientable surfaces are errors; an empty mesh is an error.
 
-use super::topology::{Topology, TopologyError, orient_faces};
 use super::Mesh;
+use super::topology::{Topology, TopologyError, orient_faces};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MeshError {
@@ -17,7 +17,9 @@ pub enum MeshError {
     Empty,
     #[error("vertex {vertex} has a non-finite coordinate ({value})")]
     NonFinite { vertex: usize, value: f64 },
-    #[error("vertex {vertex} has a coordinate of magnitude {value:e}, beyond {MAX_COORDINATE:e}: squared lengths and areas would overflow; rescale the mesh")]
+    #[error(
+        "vertex {vertex} has a coordinate of magnitude {value:e}, beyond {MAX_COORDINATE:e}: squared lengths and areas would overflow; rescale the mesh"
+    )]
     CoordinateTooLarge { vertex: usize, value: f64 },
     #[error(transparent)]
     Topology(#[from] TopologyError),
@@ -53,7 +55,12 @@ pub fn check_values(mesh: &Mesh) -> Result<(), MeshError> {
     for (fi, f) in mesh.faces.iter().enumerate() {
         for &v in f {
             if v as usize >= n {
-                return Err(TopologyError::IndexOutOfRange { face: fi, index: v, vertex_count: n }.into());
+                return Err(TopologyError::IndexOutOfRange {
+                    face: fi,
+                    index: v,
+                    vertex_count: n,
+                }
+                .into());
             }
         }
     }
@@ -88,13 +95,18 @@ pub fn prepare(mut mesh: Mesh) -> Result<Prepared, MeshError> {
         warnings.push(format!("{zero_area} face(s) have zero area (kept)"));
     }
     let mut built = Topology::build(mesh.positions.len(), &mesh.faces);
-    if matches!(built, Err(TopologyError::NonManifoldEdge { .. } | TopologyError::InconsistentOrientation { .. })) {
+    if matches!(
+        built,
+        Err(TopologyError::NonManifoldEdge { .. } | TopologyError::InconsistentOrientation { .. })
+    ) {
         // Only on this error path (a clean mesh pays nothing): a face repeated with the same
         // three vertices, in either orientation, looks like a third face on its edges. It
         // carries nothing the first copy lacks, so the copy is dropped, as a repeated vertex is.
         let duplicates = drop_duplicate_faces(&mut mesh.faces);
         if duplicates > 0 {
-            warnings.push(format!("dropped {duplicates} duplicate face(s) (same three vertices as an earlier face)"));
+            warnings.push(format!(
+                "dropped {duplicates} duplicate face(s) (same three vertices as an earlier face)"
+            ));
             built = Topology::build(mesh.positions.len(), &mesh.faces);
         }
     }
@@ -107,7 +119,12 @@ pub fn prepare(mut mesh: Mesh) -> Result<Prepared, MeshError> {
         }
         Err(e) => return Err(e.into()),
     };
-    Ok(Prepared { mesh, topology, warnings, area })
+    Ok(Prepared {
+        mesh,
+        topology,
+        warnings,
+        area,
+    })
 }
 
 /// Removes every face whose vertex set equals an earlier face's, keeping the first; the order
@@ -142,7 +159,12 @@ mod tests {
 
     #[test]
     fn huge_and_non_finite_coordinates_are_named() {
-        let tri = |z: f64| Mesh::new(vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, z)], vec![[0, 1, 2]]);
+        let tri = |z: f64| {
+            Mesh::new(
+                vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, z)],
+                vec![[0, 1, 2]],
+            )
+        };
         assert!(matches!(prepare(tri(1e200)), Err(MeshError::CoordinateTooLarge { vertex: 2, .. })));
         assert!(matches!(prepare(tri(f64::NAN)), Err(MeshError::NonFinite { vertex: 2, .. })));
         assert!(prepare(tri(1e70)).is_ok());
@@ -176,7 +198,11 @@ mod tests {
         mesh.faces.push([a, c, b]); // flipped copy
         let p = prepare(mesh).expect("duplicates are a repair, not an error");
         assert_eq!(p.mesh.faces, clean.faces);
-        assert!(p.warnings.iter().any(|w| w.contains("dropped 2 duplicate face(s)")), "{:?}", p.warnings);
+        assert!(
+            p.warnings.iter().any(|w| w.contains("dropped 2 duplicate face(s)")),
+            "{:?}",
+            p.warnings
+        );
     }
 
     #[test]
@@ -189,6 +215,9 @@ mod tests {
         mesh.faces.push([1, 0, n]);
         mesh.faces.push([1, 0, n + 1]);
         let r = prepare(mesh);
-        assert!(matches!(r, Err(MeshError::Topology(TopologyError::NonManifoldEdge { .. }))), "{r:?}");
+        assert!(
+            matches!(r, Err(MeshError::Topology(TopologyError::NonManifoldEdge { .. }))),
+            "{r:?}"
+        );
     }
 }

@@ -32,7 +32,11 @@ type ApiResult = Result<Response, Problem>;
 
 fn routes() -> Vec<(&'static str, &'static [&'static str], MethodRouter<AppState>)> {
     vec![
-        ("/v1/jobs", &["get", "post"], get(list_jobs).post(submit).layer(DefaultBodyLimit::disable())),
+        (
+            "/v1/jobs",
+            &["get", "post"],
+            get(list_jobs).post(submit).layer(DefaultBodyLimit::disable()),
+        ),
         ("/v1/jobs/{id}", &["get", "delete"], get(get_job).delete(delete_job)),
         ("/v1/jobs/{id}/result", &["get"], get(get_result)),
         ("/healthz", &["get"], get(healthz)),
@@ -122,8 +126,7 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
         });
         match (value, token) {
             (None, _) => {
-                return Problem::new(Kind::Unauthorized, "an API key is required: send `Authorization: Bearer TOKEN`")
-                    .into_response();
+                return Problem::new(Kind::Unauthorized, "an API key is required: send `Authorization: Bearer TOKEN`").into_response();
             }
             (Some(_), None) => {
                 return Problem::new(Kind::Unauthorized, "the Authorization header must be `Bearer TOKEN`").into_response();
@@ -139,7 +142,11 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
 }
 
 async fn track(State(st): State<AppState>, req: Request, next: Next) -> Response {
-    let route = req.extensions().get::<MatchedPath>().map(|m| m.as_str().to_string()).unwrap_or_default();
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map(|m| m.as_str().to_string())
+        .unwrap_or_default();
     let method = req.method().as_str().to_string();
     let resp = next.run(req).await;
     st.metrics.http(&method, &route, resp.status().as_u16());
@@ -225,7 +232,8 @@ pub fn job_json(j: &JobRow) -> Value {
 
 fn json_response(status: StatusCode, v: &Value) -> Response {
     let mut r = (status, v.to_string()).into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
     r
 }
 
@@ -255,7 +263,10 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, Problem> {
         _ => s,
     };
     if s.is_empty() || s.len() > 255 || !s.bytes().all(|b| (0x21..=0x7e).contains(&b)) {
-        return Err(Problem::new(Kind::BadRequest, "`Idempotency-Key` must be 1 to 255 visible ASCII characters"));
+        return Err(Problem::new(
+            Kind::BadRequest,
+            "`Idempotency-Key` must be 1 to 255 visible ASCII characters",
+        ));
     }
     Ok(Some(s.to_string()))
 }
@@ -332,17 +343,30 @@ async fn submit_inner(
 ) -> ApiResult {
     let cfg = &st.cfg;
     if !st.accepting.load(Ordering::SeqCst) {
-        return Err(Problem::new(Kind::ShuttingDown, "the server is shutting down; retry on another instance or later")
-            .with_retry_after(5));
+        return Err(Problem::new(
+            Kind::ShuttingDown,
+            "the server is shutting down; retry on another instance or later",
+        )
+        .with_retry_after(5));
     }
     let idem = idempotency_key(headers)?;
     let max_upload = caller.max_upload.map_or(cfg.max_upload_bytes, |k| k.min(cfg.max_upload_bytes));
     let mut mp = mp.map_err(|e| {
-        Problem::new(Kind::BadRequest, format!("expected a multipart/form-data body with a `mesh` part: {}", e.body_text()))
+        Problem::new(
+            Kind::BadRequest,
+            format!("expected a multipart/form-data body with a `mesh` part: {}", e.body_text()),
+        )
     })?;
-    let too_large =
-        || Problem::new(Kind::UploadTooLarge, format!("the upload is larger than the limit of {max_upload} bytes"));
-    let declared = headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
+    let too_large = || {
+        Problem::new(
+            Kind::UploadTooLarge,
+            format!("the upload is larger than the limit of {max_upload} bytes"),
+        )
+    };
+    let declared = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
     if declared.is_some_and(|len| len > max_upload.saturating_add(64 * 1024)) {
         drain(&mut mp, DRAIN_CAP).await;
         return Err(too_large());
@@ -385,14 +409,12 @@ async fn submit_inner(
                         .with_field("params"));
                     }
                 }
-                let text = std::str::from_utf8(&buf).map_err(|_| {
-                    Problem::new(Kind::InvalidParams, "the `params` part is not UTF-8 text").with_field("params")
-                })?;
+                let text = std::str::from_utf8(&buf)
+                    .map_err(|_| Problem::new(Kind::InvalidParams, "the `params` part is not UTF-8 text").with_field("params"))?;
                 let p = if text.trim().is_empty() {
                     FillParams::default()
                 } else {
-                    FillParams::from_json(text)
-                        .map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?
+                    FillParams::from_json(text).map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?
                 };
                 params = Some(p);
             }
@@ -403,7 +425,9 @@ async fn submit_inner(
                 let file_name = field.file_name().map(|s| s.to_string());
                 let path = st.blobs.scratch_path("upload");
                 let guard = Scratch(Some(path.clone()));
-                let file = tokio::fs::File::create(&path).await.map_err(|e| Problem::internal(format!("scratch file: {e}")))?;
+                let file = tokio::fs::File::create(&path)
+                    .await
+                    .map_err(|e| Problem::internal(format!("scratch file: {e}")))?;
                 let mut w = tokio::io::BufWriter::with_capacity(1 << 20, file);
                 let mut field = field;
                 let mut n = 0u64;
@@ -429,7 +453,9 @@ async fn submit_inner(
                     if let Some(h) = mesh_hash.as_mut() {
                         sha2::Digest::update(h, &chunk);
                     }
-                    w.write_all(&chunk).await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
+                    w.write_all(&chunk)
+                        .await
+                        .map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
                 }
                 w.flush().await.map_err(|e| Problem::internal(format!("writing the upload: {e}")))?;
                 drop(w);
@@ -510,7 +536,10 @@ async fn submit_inner(
             let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
             return Err(Problem::new(
                 Kind::TooManyJobs,
-                format!("the API key `{}` already has {} jobs queued or running; retry when one has finished", caller.name, caller.max_active),
+                format!(
+                    "the API key `{}` already has {} jobs queued or running; retry when one has finished",
+                    caller.name, caller.max_active
+                ),
             )
             .with_retry_after(10));
         }
@@ -572,7 +601,8 @@ async fn get_job(State(st): State<AppState>, Extension(caller): Extension<Caller
 async fn list_jobs(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
-    q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>) -> ApiResult {
+    q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult {
     let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
     let state = match q.get("state").map(|s| s.as_str()) {
         None => None,
@@ -587,13 +617,23 @@ async fn list_jobs(
     let cursor = match q.get("cursor") {
         None => None,
         Some(c) if valid_id(c) => Some(c.to_string()),
-        Some(c) => return Err(Problem::new(Kind::BadRequest, format!("`cursor` is not a cursor returned by this API: `{c}`"))),
+        Some(c) => {
+            return Err(Problem::new(
+                Kind::BadRequest,
+                format!("`cursor` is not a cursor returned by this API: `{c}`"),
+            ));
+        }
     };
     let limit = match q.get("limit") {
         None => 20,
         Some(l) => match l.parse::<i64>() {
             Ok(n) if (1..=100).contains(&n) => n,
-            _ => return Err(Problem::new(Kind::BadRequest, format!("`limit` must be an integer in 1..=100; got `{l}`"))),
+            _ => {
+                return Err(Problem::new(
+                    Kind::BadRequest,
+                    format!("`limit` must be an integer in 1..=100; got `{l}`"),
+                ));
+            }
         },
     };
     let owner = if caller.admin { None } else { Some(caller.name.as_str()) };
@@ -636,7 +676,13 @@ async fn delete_job(State(st): State<AppState>, Extension(caller): Extension<Cal
 
 fn download_name(input_name: Option<&str>, ext: &str) -> String {
     let stem = input_name
-        .map(|n| std::path::Path::new(n).file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string())
+        .map(|n| {
+            std::path::Path::new(n)
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("")
+                .to_string()
+        })
         .unwrap_or_default();
     let safe: String = stem
         .chars()
@@ -658,16 +704,20 @@ async fn get_result(
     let j = load_job(&st, &id, &caller).await?;
     let want = match q.get("format") {
         None => None,
-        Some(f) => Some(meshes::parse_format(f).ok_or_else(|| {
-            Problem::new(Kind::BadRequest, format!("`format` must be one of ply, obj, stl, off; got `{f}`"))
-        })?),
+        Some(f) => Some(
+            meshes::parse_format(f)
+                .ok_or_else(|| Problem::new(Kind::BadRequest, format!("`format` must be one of ply, obj, stl, off; got `{f}`")))?,
+        ),
     };
     if j.state != "succeeded" {
         let detail = match j.state.as_str() {
             "queued" | "running" => format!("the job is {}; poll {} until it has succeeded", j.state, job_href(&id)),
             "failed" => format!(
                 "the job failed: {}",
-                parse_json(&j.error).get("detail").and_then(|d| d.as_str()).unwrap_or("see the job's `error`")
+                parse_json(&j.error)
+                    .get("detail")
+                    .and_then(|d| d.as_str())
+                    .unwrap_or("see the job's `error`")
             ),
             other => format!("the job is {other}"),
         };
@@ -682,7 +732,11 @@ async fn get_result(
     let stored = meshes::parse_format(&stored_fmt).ok_or_else(|| Problem::internal("bad stored result format"))?;
     let format = want.unwrap_or(stored);
     let ext = meshes::format_name(format);
-    let key = if format == stored { stored_key.clone() } else { blobs::result_key(&id, j.attempt, ext) };
+    let key = if format == stored {
+        stored_key.clone()
+    } else {
+        blobs::result_key(&id, j.attempt, ext)
+    };
     let etag = format!("\"{}-{}-{}\"", j.id, j.attempt, ext);
     if let Some(inm) = headers.get(header::IF_NONE_MATCH).and_then(|v| v.to_str().ok())
         && inm.split(',').any(|t| t.trim() == etag || t.trim() == "*")
@@ -730,7 +784,10 @@ async fn get_result(
     if let Ok(v) = HeaderValue::from_str(&etag) {
         h.insert(header::ETAG, v);
     }
-    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("private, max-age=0, must-revalidate"));
+    h.insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("private, max-age=0, must-revalidate"),
+    );
     Ok(resp)
 }
 
@@ -757,12 +814,16 @@ async fn metrics(State(st): State<AppState>) -> ApiResult {
     let states = st.store.count_by_state().await?;
     let text = st.metrics.render(&states, st.busy.load(Ordering::Relaxed), st.cfg.workers);
     let mut r = text.into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"));
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
     Ok(r)
 }
 
 async fn openapi() -> Response {
     let mut r = OPENAPI_YAML.into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"));
+    r.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"));
     r
 }

@@ -29,7 +29,12 @@ pub struct Caller {
 impl Caller {
     /// The caller when authentication is off: everyone is `anonymous` and sees everything.
     pub fn anonymous(max_active: u64) -> Caller {
-        Caller { name: ANONYMOUS.into(), admin: true, max_active, max_upload: None }
+        Caller {
+            name: ANONYMOUS.into(),
+            admin: true,
+            max_active,
+            max_upload: None,
+        }
     }
 
     /// Whether this caller may see the job of `owner`.
@@ -105,7 +110,10 @@ impl Keys {
             let name = parts.next().unwrap_or("").trim();
             let token = parts.next().unwrap_or("").trim();
             if name.is_empty() || token.is_empty() {
-                return Err(format!("{source}: an entry is not `name:TOKEN` (entry starting `{}`)", name.chars().take(20).collect::<String>()));
+                return Err(format!(
+                    "{source}: an entry is not `name:TOKEN` (entry starting `{}`)",
+                    name.chars().take(20).collect::<String>()
+                ));
             }
             if !name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) || name.len() > 64 {
                 return Err(format!("{source}: key name `{name}`: use up to 64 letters, digits, `-`, `_`, `.`"));
@@ -126,12 +134,20 @@ impl Keys {
                 let (k, v) = opt.split_once('=').unwrap_or((opt, ""));
                 match k.trim() {
                     "active" => {
-                        caller.max_active = v.trim().parse().map_err(|_| format!("{source}: key `{name}`: `active={v}` is not a count"))?
+                        caller.max_active = v
+                            .trim()
+                            .parse()
+                            .map_err(|_| format!("{source}: key `{name}`: `active={v}` is not a count"))?
                     }
                     "upload" => {
-                        caller.max_upload = Some(parse_size(v).ok_or_else(|| format!("{source}: key `{name}`: `upload={v}` is not a size"))?)
+                        caller.max_upload =
+                            Some(parse_size(v).ok_or_else(|| format!("{source}: key `{name}`: `upload={v}` is not a size"))?)
                     }
-                    other => return Err(format!("{source}: key `{name}`: unknown option `{other}` (use active=N, upload=BYTES)")),
+                    other => {
+                        return Err(format!(
+                            "{source}: key `{name}`: unknown option `{other}` (use active=N, upload=BYTES)"
+                        ));
+                    }
                 }
             }
             if keys.iter().any(|k| k.caller.name == name) {
@@ -156,7 +172,10 @@ impl Keys {
     }
 
     pub fn names(&self) -> Vec<String> {
-        self.keys.iter().map(|k| format!("{}{}", k.caller.name, if k.caller.admin { " (admin)" } else { "" })).collect()
+        self.keys
+            .iter()
+            .map(|k| format!("{}{}", k.caller.name, if k.caller.admin { " (admin)" } else { "" }))
+            .collect()
     }
 
     /// The caller whose token this is. Every key is compared (constant time per key, no

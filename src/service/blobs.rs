@@ -12,9 +12,9 @@ use std::io;
 use std::path::{Component, Path, PathBuf};
 
 use bytes::Bytes;
+use futures::StreamExt;
 use futures::future::BoxFuture;
 use futures::stream::BoxStream;
-use futures::StreamExt;
 
 #[derive(Debug, thiserror::Error)]
 pub enum BlobError {
@@ -119,14 +119,21 @@ fn io_err(key: &str) -> impl FnOnce(io::Error) -> BlobError + '_ {
         if source.kind() == io::ErrorKind::NotFound {
             BlobError::NotFound(key.to_string())
         } else {
-            BlobError::Io { key: key.to_string(), source }
+            BlobError::Io {
+                key: key.to_string(),
+                source,
+            }
         }
     }
 }
 
 impl BlobStore for LocalBlobs {
     fn scratch_path(&self, hint: &str) -> PathBuf {
-        let safe: String = hint.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '.' || *c == '-').take(40).collect();
+        let safe: String = hint
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || *c == '.' || *c == '-')
+            .take(40)
+            .collect();
         self.scratch.join(format!("{}-{safe}", uuid::Uuid::new_v4().simple()))
     }
 
@@ -208,7 +215,9 @@ impl BlobStore for LocalBlobs {
                 Err(e) => return Err(io_err("jobs/")(e)),
             };
             while let Some(entry) = rd.next_entry().await.map_err(io_err("jobs/"))? {
-                let Some(name) = entry.file_name().to_str().map(|s| s.to_string()) else { continue };
+                let Some(name) = entry.file_name().to_str().map(|s| s.to_string()) else {
+                    continue;
+                };
                 let age = entry
                     .metadata()
                     .await
@@ -260,7 +269,10 @@ use std::sync::Arc;
 fn obj_err(key: &str, e: object_store::Error) -> BlobError {
     match e {
         object_store::Error::NotFound { .. } => BlobError::NotFound(key.to_string()),
-        other => BlobError::Io { key: key.to_string(), source: io::Error::other(other.to_string()) },
+        other => BlobError::Io {
+            key: key.to_string(),
+            source: io::Error::other(other.to_string()),
+        },
     }
 }
 
@@ -276,7 +288,10 @@ impl ObjectBlobs {
         }
         let mut b = object_store::aws::AmazonS3Builder::from_env().with_bucket_name(bucket);
         if let Some(ep) = endpoint {
-            b = b.with_endpoint(ep).with_virtual_hosted_style_request(false).with_allow_http(ep.starts_with("http://"));
+            b = b
+                .with_endpoint(ep)
+                .with_virtual_hosted_style_request(false)
+                .with_allow_http(ep.starts_with("http://"));
         }
         if std::env::var_os("AWS_REGION").is_none() && std::env::var_os("AWS_DEFAULT_REGION").is_none() {
             b = b.with_region("us-east-1");
@@ -289,7 +304,12 @@ impl ObjectBlobs {
         }
         std::fs::create_dir_all(&scratch).map_err(|e| format!("scratch folder {}: {e}", scratch.display()))?;
         let prefix = prefix.trim_matches('/').to_string();
-        Ok(ObjectBlobs { store: Arc::new(store), prefix, scratch, name: url.to_string() })
+        Ok(ObjectBlobs {
+            store: Arc::new(store),
+            prefix,
+            scratch,
+            name: url.to_string(),
+        })
     }
 
     /// The store's path of a key (rejects keys with empty, `.` or `..` segments).
@@ -298,7 +318,11 @@ impl ObjectBlobs {
         if rel.is_empty() || rel.split('/').any(|seg| seg.is_empty() || seg == "." || seg == "..") {
             return Err(BlobError::BadKey(key.to_string()));
         }
-        let full = if self.prefix.is_empty() { rel.to_string() } else { format!("{}/{rel}", self.prefix) };
+        let full = if self.prefix.is_empty() {
+            rel.to_string()
+        } else {
+            format!("{}/{rel}", self.prefix)
+        };
         ObjPath::parse(full).map_err(|_| BlobError::BadKey(key.to_string()))
     }
 
@@ -309,7 +333,11 @@ impl ObjectBlobs {
 
 impl BlobStore for ObjectBlobs {
     fn scratch_path(&self, hint: &str) -> PathBuf {
-        let safe: String = hint.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '.' || *c == '-').take(40).collect();
+        let safe: String = hint
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric() || *c == '.' || *c == '-')
+            .take(40)
+            .collect();
         self.scratch.join(format!("{}-{safe}", uuid::Uuid::new_v4().simple()))
     }
 
@@ -321,8 +349,7 @@ impl BlobStore for ObjectBlobs {
             let len = f.metadata().await.map_err(io_err(key))?.len();
             // Up to one part is a single PUT; larger files go up as a multipart upload, a few
             // parts in flight, never the whole file in memory.
-            let mut w = object_store::buffered::BufWriter::with_capacity(self.store.clone(), path, PART_BYTES)
-                .with_max_concurrency(2);
+            let mut w = object_store::buffered::BufWriter::with_capacity(self.store.clone(), path, PART_BYTES).with_max_concurrency(2);
             let copied = tokio::io::copy(&mut f, &mut w).await;
             let done = match copied {
                 Ok(_) => w.shutdown().await,
@@ -330,7 +357,10 @@ impl BlobStore for ObjectBlobs {
             };
             if let Err(e) = done {
                 let _ = w.abort().await;
-                return Err(BlobError::Io { key: key.to_string(), source: e });
+                return Err(BlobError::Io {
+                    key: key.to_string(),
+                    source: e,
+                });
             }
             drop(f);
             let _ = tokio::fs::remove_file(src).await;
@@ -342,8 +372,15 @@ impl BlobStore for ObjectBlobs {
         Box::pin(async move {
             use tokio::io::AsyncWriteExt;
             let path = self.obj(key)?;
-            let got = self.store.get_opts(&path, GetOptions::default()).await.map_err(|e| obj_err(key, e))?;
-            let dst = LocalFile { path: self.scratch_path("download"), temporary: true };
+            let got = self
+                .store
+                .get_opts(&path, GetOptions::default())
+                .await
+                .map_err(|e| obj_err(key, e))?;
+            let dst = LocalFile {
+                path: self.scratch_path("download"),
+                temporary: true,
+            };
             let file = tokio::fs::File::create(&dst.path).await.map_err(io_err(key))?;
             let mut w = tokio::io::BufWriter::with_capacity(1 << 20, file);
             let mut stream = got.into_stream();
@@ -363,7 +400,11 @@ impl BlobStore for ObjectBlobs {
     fn open<'a>(&'a self, key: &'a str) -> BoxFuture<'a, BlobResult<BlobReader>> {
         Box::pin(async move {
             let path = self.obj(key)?;
-            let got = self.store.get_opts(&path, GetOptions::default()).await.map_err(|e| obj_err(key, e))?;
+            let got = self
+                .store
+                .get_opts(&path, GetOptions::default())
+                .await
+                .map_err(|e| obj_err(key, e))?;
             let len = got.meta.size;
             let stream = got.into_stream().map(|r| r.map_err(|e| io::Error::other(e.to_string()))).boxed();
             Ok(BlobReader { len, stream })
@@ -420,14 +461,23 @@ impl BlobStore for ObjectBlobs {
             while let Some(m) = listing.next().await {
                 let m = m.map_err(|e| obj_err("jobs/", e))?;
                 let parts: Vec<_> = m.location.parts().collect();
-                let skip = if self.prefix.is_empty() { 0 } else { self.prefix.split('/').count() };
-                let Some(id) = parts.get(skip + 1).map(|p| p.as_ref().to_string()) else { continue };
+                let skip = if self.prefix.is_empty() {
+                    0
+                } else {
+                    self.prefix.split('/').count()
+                };
+                let Some(id) = parts.get(skip + 1).map(|p| p.as_ref().to_string()) else {
+                    continue;
+                };
                 let ms = m.last_modified.timestamp_millis();
                 let e = newest.entry(id).or_insert(ms);
                 *e = (*e).max(ms);
             }
             let now = super::now_ms();
-            Ok(newest.into_iter().map(|(id, ms)| (id, std::time::Duration::from_millis((now - ms).max(0) as u64))).collect())
+            Ok(newest
+                .into_iter()
+                .map(|(id, ms)| (id, std::time::Duration::from_millis((now - ms).max(0) as u64)))
+                .collect())
         })
     }
 }

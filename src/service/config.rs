@@ -149,9 +149,7 @@ impl Config {
             _ => format!("sqlite://{}", a.data_dir.join("meshmend.db").display()),
         };
         let file = match &a.api_keys_file {
-            Some(p) => Some(
-                std::fs::read_to_string(p).map_err(|e| format!("MESHMEND_API_KEYS_FILE {}: {e}", p.display()))?,
-            ),
+            Some(p) => Some(std::fs::read_to_string(p).map_err(|e| format!("MESHMEND_API_KEYS_FILE {}: {e}", p.display()))?),
             None => None,
         };
         let admins: Vec<String> = list(a.admin_keys.as_deref());
@@ -160,7 +158,9 @@ impl Config {
         if let Some(u) = &blob_url
             && !u.starts_with("s3://")
         {
-            return Err(format!("MESHMEND_BLOB_URL `{u}`: only s3://BUCKET[/PREFIX] is supported (unset it for the local folder)"));
+            return Err(format!(
+                "MESHMEND_BLOB_URL `{u}`: only s3://BUCKET[/PREFIX] is supported (unset it for the local folder)"
+            ));
         }
         Ok(Config {
             bind: a.bind,
@@ -196,5 +196,9 @@ impl Config {
 
 /// A comma-separated list, trimmed, without empty items.
 fn list(s: Option<&str>) -> Vec<String> {
-    s.unwrap_or("").split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
+    s.unwrap_or("")
+        .split(',')
+        .map(|x| x.trim().to_string())
+        .filter(|x| !x.is_empty())
+        .collect()
 }

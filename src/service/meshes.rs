@@ -40,7 +40,10 @@ pub fn media_type(f: Format) -> &'static str {
 }
 
 pub fn limits(max_vertices: usize) -> ReadLimits {
-    ReadLimits { max_vertices, max_faces: max_vertices.saturating_mul(4).max(1024) }
+    ReadLimits {
+        max_vertices,
+        max_faces: max_vertices.saturating_mul(4).max(1024),
+    }
 }
 
 /// Tells the format of a stored upload from its first bytes (cheap; no parse).
@@ -73,9 +76,7 @@ pub fn io_problem(e: MeshIoError) -> Problem {
     match e {
         MeshIoError::LimitExceeded { .. } => Problem::new(Kind::MeshTooLarge, e.to_string()),
         MeshIoError::UnknownFormat | MeshIoError::Empty => Problem::new(Kind::UnsupportedFormat, e.to_string()),
-        MeshIoError::Io(ref io)
-            if !matches!(io.kind(), std::io::ErrorKind::UnexpectedEof | std::io::ErrorKind::InvalidData) =>
-        {
+        MeshIoError::Io(ref io) if !matches!(io.kind(), std::io::ErrorKind::UnexpectedEof | std::io::ErrorKind::InvalidData) => {
             Problem::internal(format!("reading the stored upload: {e}"))
         }
         other => Problem::new(Kind::InvalidMesh, other.to_string()),

@@ -32,7 +32,11 @@ impl Histogram {
             let _ = writeln!(out, "{name}_bucket{{{labels}{sep}le=\"{b}\"}} {}", self.counts[i]);
         }
         let _ = writeln!(out, "{name}_bucket{{{labels}{sep}le=\"+Inf\"}} {}", self.count);
-        let braces = if labels.is_empty() { String::new() } else { format!("{{{labels}}}") };
+        let braces = if labels.is_empty() {
+            String::new()
+        } else {
+            format!("{{{labels}}}")
+        };
         let _ = writeln!(out, "{name}_sum{braces} {}", self.sum);
         let _ = writeln!(out, "{name}_count{braces} {}", self.count);
     }
@@ -99,7 +103,9 @@ impl Metrics {
         out.push_str("# HELP meshmend_workers Worker slots in this process.\n# TYPE meshmend_workers gauge\n");
         let _ = writeln!(out, "meshmend_workers {workers}");
 
-        out.push_str("# HELP meshmend_uploads_total Uploads by outcome (accepted or problem code).\n# TYPE meshmend_uploads_total counter\n");
+        out.push_str(
+            "# HELP meshmend_uploads_total Uploads by outcome (accepted or problem code).\n# TYPE meshmend_uploads_total counter\n",
+        );
         if let Ok(m) = self.uploads.lock() {
             for (k, v) in m.iter() {
                 let _ = writeln!(out, "meshmend_uploads_total{{outcome=\"{k}\"}} {v}");
@@ -122,13 +128,17 @@ impl Metrics {
         if let Ok(h) = self.jobs.lock() {
             h.render(&mut out, "meshmend_job_duration_seconds", "");
         }
-        out.push_str("# HELP meshmend_stage_duration_seconds Wall time per pipeline stage.\n# TYPE meshmend_stage_duration_seconds histogram\n");
+        out.push_str(
+            "# HELP meshmend_stage_duration_seconds Wall time per pipeline stage.\n# TYPE meshmend_stage_duration_seconds histogram\n",
+        );
         if let Ok(m) = self.stages.lock() {
             for (stage, h) in m.iter() {
                 h.render(&mut out, "meshmend_stage_duration_seconds", &format!("stage=\"{stage}\""));
             }
         }
-        out.push_str("# HELP meshmend_http_requests_total HTTP requests by method, route and status.\n# TYPE meshmend_http_requests_total counter\n");
+        out.push_str(
+            "# HELP meshmend_http_requests_total HTTP requests by method, route and status.\n# TYPE meshmend_http_requests_total counter\n",
+        );
         if let Ok(m) = self.http.lock() {
             for ((method, route, status), v) in m.iter() {
                 let _ = writeln!(

@@ -53,7 +53,10 @@ pub struct AppState {
 
 /// Milliseconds since the Unix epoch.
 pub fn now_ms() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_millis() as i64).unwrap_or(0)
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
 }
 
 /// RFC 3339 UTC timestamp with milliseconds for Unix milliseconds.
@@ -73,7 +76,12 @@ pub fn rfc3339(ms: i64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = if m <= 2 { y + 1 } else { y };
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{milli:03}Z", tod / 3600, tod / 60 % 60, tod % 60)
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{milli:03}Z",
+        tod / 3600,
+        tod / 60 % 60,
+        tod % 60
+    )
 }
 
 /// A server started in this process (see [`start`]).
@@ -110,7 +118,11 @@ fn init_logging(format: &str) {
         .with_env_filter(filter)
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
-    let _ = if format == "json" { builder.json().try_init() } else { builder.try_init() };
+    let _ = if format == "json" {
+        builder.json().try_init()
+    } else {
+        builder.try_init()
+    };
 }
 
 /// Opens the store and blobs, binds, and starts the API, the workers and the reaper. The
@@ -130,14 +142,12 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
     let db = store::redact_url(&cfg.database_url);
     let store = store::open(&cfg.database_url).await.map_err(|e| format!("job store `{db}`: {e}"))?;
     let blobs: Arc<dyn blobs::BlobStore> = match &cfg.blob_url {
-        None => Arc::new(
-            blobs::LocalBlobs::open(&cfg.data_dir)
-                .map_err(|e| format!("blob folder in {}: {e}", cfg.data_dir.display()))?,
-        ),
+        None => Arc::new(blobs::LocalBlobs::open(&cfg.data_dir).map_err(|e| format!("blob folder in {}: {e}", cfg.data_dir.display()))?),
         Some(url) => Arc::new(blobs::ObjectBlobs::open(url, cfg.s3_endpoint.as_deref(), &cfg.data_dir)?),
     };
-    let listener =
-        tokio::net::TcpListener::bind(cfg.bind).await.map_err(|e| format!("cannot listen on {}: {e}", cfg.bind))?;
+    let listener = tokio::net::TcpListener::bind(cfg.bind)
+        .await
+        .map_err(|e| format!("cannot listen on {}: {e}", cfg.bind))?;
     let addr = listener.local_addr().map_err(|e| e.to_string())?;
     let cfg = Arc::new(cfg);
     let st = AppState {
@@ -196,7 +206,11 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
         tokio::spawn(async move {
             shutdown.cancelled().await;
             let grace = st.cfg.shutdown_grace;
-            info!(running = st.busy.load(Ordering::Relaxed), grace_seconds = grace.as_secs(), "shutting down");
+            info!(
+                running = st.busy.load(Ordering::Relaxed),
+                grace_seconds = grace.as_secs(),
+                "shutting down"
+            );
             st.accepting.store(false, Ordering::SeqCst);
             stop_claims.cancel();
             http_stop.cancel();
@@ -247,7 +261,11 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
     if args.healthcheck {
         let mut addr = args.bind;
         if addr.ip().is_unspecified() {
-            addr.set_ip(if addr.is_ipv4() { [127, 0, 0, 1].into() } else { std::net::Ipv6Addr::LOCALHOST.into() });
+            addr.set_ip(if addr.is_ipv4() {
+                [127, 0, 0, 1].into()
+            } else {
+                std::net::Ipv6Addr::LOCALHOST.into()
+            });
         }
         return healthcheck(&format!("http://{addr}/healthz"));
     }
@@ -276,7 +294,9 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
 /// `GET url` (plain `http://host:port/path`) and succeed on a 2xx answer within 3 s. Used by
 /// the container health check: `meshmend serve --healthcheck` checks `MESHMEND_BIND`.
 pub fn healthcheck(url: &str) -> Result<(), String> {
-    let rest = url.strip_prefix("http://").ok_or_else(|| format!("healthcheck: only http:// URLs, got `{url}`"))?;
+    let rest = url
+        .strip_prefix("http://")
+        .ok_or_else(|| format!("healthcheck: only http:// URLs, got `{url}`"))?;
     let (hostport, path) = match rest.find('/') {
         Some(i) => (&rest[..i], &rest[i..]),
         None => (rest, "/"),
@@ -291,8 +311,7 @@ pub fn healthcheck(url: &str) -> Result<(), String> {
     let mut s = TcpStream::connect_timeout(&addr, timeout).map_err(|e| format!("healthcheck: {addr}: {e}"))?;
     s.set_read_timeout(Some(timeout)).ok();
     s.set_write_timeout(Some(timeout)).ok();
-    write!(s, "GET {path} HTTP/1.0\r\nHost: {hostport}\r\nConnection: close\r\n\r\n")
-        .map_err(|e| format!("healthcheck: {e}"))?;
+    write!(s, "GET {path} HTTP/1.0\r\nHost: {hostport}\r\nConnection: close\r\n\r\n").map_err(|e| format!("healthcheck: {e}"))?;
     let mut buf = Vec::new();
     let _ = s.take(4096).read_to_end(&mut buf);
     let head = String::from_utf8_lossy(&buf);

@@ -83,11 +83,7 @@ impl Kind {
             Kind::BadRequest => StatusCode::BAD_REQUEST,
             Kind::Unauthorized => StatusCode::UNAUTHORIZED,
             Kind::TooManyJobs => StatusCode::TOO_MANY_REQUESTS,
-            Kind::InvalidParams
-            | Kind::InvalidMesh
-            | Kind::MeshTooLarge
-            | Kind::FillFailed
-            | Kind::IdempotencyKeyReused => {
+            Kind::InvalidParams | Kind::InvalidMesh | Kind::MeshTooLarge | Kind::FillFailed | Kind::IdempotencyKeyReused => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             Kind::UnsupportedFormat => StatusCode::UNSUPPORTED_MEDIA_TYPE,

@@ -149,7 +149,11 @@ fn process(
 ) -> Result<Done, Failure> {
     ctl.set("load", 0.0);
     let prepared = meshes::load(input, format, max_vertices).map_err(|p| {
-        if p.status >= 500 { Failure::Retry(p.detail) } else { Failure::Problem(p) }
+        if p.status >= 500 {
+            Failure::Retry(p.detail)
+        } else {
+            Failure::Problem(p)
+        }
     })?;
     if need_summary {
         let s = meshes::summarize(&prepared, format).to_string();
@@ -167,7 +171,15 @@ fn process(
     }
     ctl.set("write", 0.95);
     let out_format = params.output.format.unwrap_or(format);
-    io::write_path(&outcome.mesh, out, out_format, &WriteOptions { binary: params.output.binary }).map_err(|e| match e {
+    io::write_path(
+        &outcome.mesh,
+        out,
+        out_format,
+        &WriteOptions {
+            binary: params.output.binary,
+        },
+    )
+    .map_err(|e| match e {
         MeshIoError::Io(e) => Failure::Retry(format!("writing the result: {e}")),
         other => Failure::Problem(Problem::new(
             Kind::FillFailed,
@@ -176,7 +188,10 @@ fn process(
     })?;
     ctl.set("write", 1.0);
     let report = serde_json::to_value(&outcome.report).unwrap_or(serde_json::Value::Null);
-    Ok(Done { report, format: out_format })
+    Ok(Done {
+        report,
+        format: out_format,
+    })
 }
 
 fn backoff_ms(attempt: i64) -> i64 {
@@ -202,7 +217,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
         }
     };
     let Some(format) = meshes::parse_format(&job.input_format) else {
-        let how = fail_now(Problem::new(Kind::UnsupportedFormat, format!("unknown input format `{}`", job.input_format)));
+        let how = fail_now(Problem::new(
+            Kind::UnsupportedFormat,
+            format!("unknown input format `{}`", job.input_format),
+        ));
         end(&st, &id, attempt, ttl, how, "failed", t0).await;
         return;
     };
@@ -215,7 +233,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
             return;
         }
         Err(e) => {
-            let how = Finish::Retry { error: Problem::from(e).to_json(), run_at: now_ms() + backoff_ms(attempt) };
+            let how = Finish::Retry {
+                error: Problem::from(e).to_json(),
+                run_at: now_ms() + backoff_ms(attempt),
+            };
             end(&st, &id, attempt, ttl, how, "retried", t0).await;
             return;
         }
@@ -292,7 +313,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 Ok(b) => b,
                 Err(e) => {
                     let _ = tokio::fs::remove_file(&out).await;
-                    let how = Finish::Retry { error: Problem::from(e).to_json(), run_at: now + backoff_ms(attempt) };
+                    let how = Finish::Retry {
+                        error: Problem::from(e).to_json(),
+                        run_at: now + backoff_ms(attempt),
+                    };
                     end(&st, &id, attempt, ttl, how, "retried", t0).await;
                     return;
                 }
@@ -353,7 +377,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 }
                 Failure::Retry(msg) => {
                     warn!(%msg, "attempt failed; will retry");
-                    let how = Finish::Retry { error: Problem::internal(msg).to_json(), run_at: now + backoff_ms(attempt) };
+                    let how = Finish::Retry {
+                        error: Problem::internal(msg).to_json(),
+                        run_at: now + backoff_ms(attempt),
+                    };
                     end(&st, &id, attempt, ttl, how, "retried", t0).await;
                 }
             }
@@ -372,7 +399,10 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 "the pipeline task was cancelled".into()
             };
             warn!(%msg, "attempt failed; will retry");
-            let how = Finish::Retry { error: Problem::internal(msg).to_json(), run_at: now + backoff_ms(attempt) };
+            let how = Finish::Retry {
+                error: Problem::internal(msg).to_json(),
+                run_at: now + backoff_ms(attempt),
+            };
             end(&st, &id, attempt, ttl, how, "retried", t0).await;
         }
     }
@@ -381,13 +411,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
 /// Runs `fut` (a blob transfer, which may take a while for a big mesh on an object store)
 /// while renewing the job's lease. A lost lease is not acted on here: the fenced write that
 /// follows the transfer finds out.
-async fn with_heartbeat<T>(
-    st: &AppState,
-    id: &str,
-    attempt: i64,
-    stage: &'static str,
-    fut: impl std::future::Future<Output = T>,
-) -> T {
+async fn with_heartbeat<T>(st: &AppState, id: &str, attempt: i64, stage: &'static str, fut: impl std::future::Future<Output = T>) -> T {
     tokio::pin!(fut);
     let mut tick = tokio::time::interval(st.cfg.heartbeat());
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

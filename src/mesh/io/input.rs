@@ -29,7 +29,16 @@ pub(crate) struct Input<R> {
 
 impl<R: Read> Input<R> {
     pub(crate) fn new(inner: R, total: Option<u64>) -> Self {
-        Input { inner, buf: vec![0; CHUNK], pos: 0, end: 0, base: 0, eof: false, total, line: 0 }
+        Input {
+            inner,
+            buf: vec![0; CHUNK],
+            pos: 0,
+            end: 0,
+            base: 0,
+            eof: false,
+            total,
+            line: 0,
+        }
     }
 
     /// Absolute offset of the next unread byte.
@@ -170,7 +179,9 @@ impl<R: Read> Input<R> {
     /// The next line that is not blank once a `comment` byte and what follows it are cut.
     pub(crate) fn next_content_line(&mut self, max_len: usize, comment: u8) -> Result<Option<(usize, &[u8])>, MeshIoError> {
         loop {
-            let Some((no, r)) = self.next_line_range(max_len)? else { return Ok(None) };
+            let Some((no, r)) = self.next_line_range(max_len)? else {
+                return Ok(None);
+            };
             let line = &self.buf[r.clone()];
             let cut = line.iter().position(|&b| b == comment).unwrap_or(line.len());
             if !line[..cut].trim_ascii().is_empty() {
@@ -194,7 +205,10 @@ impl<R: Read> Input<R> {
             }
             scanned = self.end - self.pos;
             if scanned > max_len {
-                return Err(MeshIoError::LineTooLong { line: self.line + 1, limit: max_len });
+                return Err(MeshIoError::LineTooLong {
+                    line: self.line + 1,
+                    limit: max_len,
+                });
             }
             if !self.refill()? {
                 if self.pos == self.end {

@@ -70,7 +70,10 @@ pub struct ReadLimits {
 
 impl Default for ReadLimits {
     fn default() -> Self {
-        ReadLimits { max_vertices: 50_000_000, max_faces: 100_000_000 }
+        ReadLimits {
+            max_vertices: 50_000_000,
+            max_faces: 100_000_000,
+        }
     }
 }
 
@@ -104,23 +107,61 @@ pub enum MeshIoError {
     #[error("the input is empty")]
     Empty,
     #[error("{format}: invalid header{}: {message}", line.map(|l| format!(" (line {l})")).unwrap_or_default())]
-    Header { format: Format, line: Option<usize>, message: String },
+    Header {
+        format: Format,
+        line: Option<usize>,
+        message: String,
+    },
     #[error("{format}: unsupported: {message}")]
     Unsupported { format: Format, message: String },
     #[error("{format}: the input ends at {location} while reading {element} {index} of {declared} declared")]
-    Truncated { format: Format, element: &'static str, index: u64, declared: u64, location: Location },
+    Truncated {
+        format: Format,
+        element: &'static str,
+        index: u64,
+        declared: u64,
+        location: Location,
+    },
     #[error("{format}: {location}: {message}")]
-    Syntax { format: Format, location: Location, message: String },
+    Syntax {
+        format: Format,
+        location: Location,
+        message: String,
+    },
     #[error("{format}: {element} has a non-finite coordinate ({value}) at {location}")]
-    NonFiniteCoordinate { format: Format, element: String, value: f64, location: Location },
+    NonFiniteCoordinate {
+        format: Format,
+        element: String,
+        value: f64,
+        location: Location,
+    },
     #[error("{format}: face {face} refers to vertex {index}, but there are {vertex_count} vertices ({location})")]
-    IndexOutOfRange { format: Format, face: u64, index: i64, vertex_count: u64, location: Location },
+    IndexOutOfRange {
+        format: Format,
+        face: u64,
+        index: i64,
+        vertex_count: u64,
+        location: Location,
+    },
     #[error("{format}: face {face} has {count} corner(s); a face needs at least 3 ({location})")]
-    FaceTooSmall { format: Format, face: u64, count: i64, location: Location },
+    FaceTooSmall {
+        format: Format,
+        face: u64,
+        count: i64,
+        location: Location,
+    },
     #[error("{element} count {declared} exceeds the limit of {limit}")]
-    LimitExceeded { element: &'static str, declared: u64, limit: usize },
+    LimitExceeded {
+        element: &'static str,
+        declared: u64,
+        limit: usize,
+    },
     #[error("{format}: the header count does not match the data: {message} ({location})")]
-    CountMismatch { format: Format, location: Location, message: String },
+    CountMismatch {
+        format: Format,
+        location: Location,
+        message: String,
+    },
     #[error("line {line} is longer than {limit} bytes")]
     LineTooLong { line: usize, limit: usize },
     #[error("cannot write {format}: {message}")]
@@ -198,7 +239,12 @@ pub fn read_bytes(bytes: &[u8], format: Option<Format>, limits: &ReadLimits) -> 
 
 /// Reads with an optional known total size (used to bound pre-allocation and to tell binary
 /// STL from ascii).
-pub fn read_with_size<R: Read>(reader: R, format: Option<Format>, limits: &ReadLimits, total_len: Option<u64>) -> Result<Mesh, MeshIoError> {
+pub fn read_with_size<R: Read>(
+    reader: R,
+    format: Option<Format>,
+    limits: &ReadLimits,
+    total_len: Option<u64>,
+) -> Result<Mesh, MeshIoError> {
     let mut input = Input::new(reader, total_len);
     let first = input.peek(DETECT_BYTES)?;
     if first.is_empty() {
@@ -237,7 +283,11 @@ pub fn write_path(mesh: &Mesh, path: &Path, format: Format, opts: &WriteOptions)
 pub fn write_to<W: Write>(mesh: &Mesh, out: &mut W, format: Format, opts: &WriteOptions) -> Result<(), MeshIoError> {
     match format {
         Format::Ply => {
-            let enc = if opts.binary { PlyEncoding::BinaryLittleEndian } else { PlyEncoding::Ascii };
+            let enc = if opts.binary {
+                PlyEncoding::BinaryLittleEndian
+            } else {
+                PlyEncoding::Ascii
+            };
             ply::write(mesh, out, enc)
         }
         Format::Obj => obj::write(mesh, out),
@@ -307,4 +357,3 @@ impl Format {
         }
     }
 }
-

@@ -33,9 +33,39 @@ const CONFLICT: u32 = u32::MAX - 1;
 
 /// Statements that carry nothing for a triangle mesh.
 const IGNORED: &[&[u8]] = &[
-    b"o", b"g", b"s", b"mg", b"usemtl", b"mtllib", b"l", b"p", b"vp", b"cstype", b"deg", b"bmat", b"step", b"curv",
-    b"curv2", b"surf", b"parm", b"trim", b"hole", b"scrv", b"sp", b"end", b"con", b"bevel", b"c_interp", b"d_interp",
-    b"lod", b"usemap", b"maplib", b"shadow_obj", b"trace_obj", b"ctech", b"stech",
+    b"o",
+    b"g",
+    b"s",
+    b"mg",
+    b"usemtl",
+    b"mtllib",
+    b"l",
+    b"p",
+    b"vp",
+    b"cstype",
+    b"deg",
+    b"bmat",
+    b"step",
+    b"curv",
+    b"curv2",
+    b"surf",
+    b"parm",
+    b"trim",
+    b"hole",
+    b"scrv",
+    b"sp",
+    b"end",
+    b"con",
+    b"bevel",
+    b"c_interp",
+    b"d_interp",
+    b"lod",
+    b"usemap",
+    b"maplib",
+    b"shadow_obj",
+    b"trace_obj",
+    b"ctech",
+    b"stech",
 ];
 
 /// Per-vertex mapping of one face-corner attribute (normal or texture coordinate).
@@ -49,7 +79,11 @@ struct Mapping {
 
 impl Mapping {
     fn new() -> Self {
-        Mapping { of_vertex: Vec::new(), missing: false, used: false }
+        Mapping {
+            of_vertex: Vec::new(),
+            missing: false,
+            used: false,
+        }
     }
 
     fn note<const N: usize>(&mut self, v: u32, a: Option<u32>, values: &[[f64; N]]) {
@@ -66,7 +100,10 @@ impl Mapping {
         if cur == UNSET {
             self.of_vertex[v] = a;
         } else if cur != CONFLICT && cur != a {
-            let same = values[cur as usize].iter().zip(&values[a as usize]).all(|(x, y)| x.to_bits() == y.to_bits());
+            let same = values[cur as usize]
+                .iter()
+                .zip(&values[a as usize])
+                .all(|(x, y)| x.to_bits() == y.to_bits());
             if !same {
                 self.of_vertex[v] = CONFLICT;
             }
@@ -110,8 +147,16 @@ fn resolve(tok: &[u8], count: usize) -> Result<Option<u32>, String> {
     if tok.is_empty() {
         return Ok(None);
     }
-    let i: i64 = token_str(tok).and_then(|s| s.parse().ok()).ok_or_else(|| format!("'{}' is not an index", excerpt(tok)))?;
-    let r = if i > 0 { i - 1 } else if i < 0 { count as i64 + i } else { return Err("index 0 (OBJ indices start at 1)".into()) };
+    let i: i64 = token_str(tok)
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| format!("'{}' is not an index", excerpt(tok)))?;
+    let r = if i > 0 {
+        i - 1
+    } else if i < 0 {
+        count as i64 + i
+    } else {
+        return Err("index 0 (OBJ indices start at 1)".into());
+    };
     if r < 0 || r >= count as i64 {
         return Err(format!("index {i} with {count} defined"));
     }
@@ -131,7 +176,11 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
     let mut face_no = 0u64;
     while let Some((no, line)) = input.next_line(MAX_LINE)? {
         let loc = Location::Line(no);
-        let syntax = |message: String| MeshIoError::Syntax { format: F, location: loc, message };
+        let syntax = |message: String| MeshIoError::Syntax {
+            format: F,
+            location: loc,
+            message,
+        };
         let line = match line.iter().position(|&b| b == b'#') {
             Some(i) => &line[..i],
             None => line,
@@ -146,17 +195,30 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
                     if n == 7 {
                         return Err(syntax(format!("vertex {}: more than 7 values", positions.len())));
                     }
-                    vals[n] = parse_f64(t).ok_or_else(|| syntax(format!("vertex {}: '{}' is not a number", positions.len(), excerpt(t))))?;
+                    vals[n] =
+                        parse_f64(t).ok_or_else(|| syntax(format!("vertex {}: '{}' is not a number", positions.len(), excerpt(t))))?;
                     n += 1;
                 }
                 if n < 3 || n == 5 {
-                    return Err(syntax(format!("vertex {}: {n} values (expected x y z [w] or x y z r g b)", positions.len())));
+                    return Err(syntax(format!(
+                        "vertex {}: {n} values (expected x y z [w] or x y z r g b)",
+                        positions.len()
+                    )));
                 }
                 if let Some(&c) = vals[..3].iter().find(|c| !c.is_finite()) {
-                    return Err(MeshIoError::NonFiniteCoordinate { format: F, element: format!("vertex {}", positions.len()), value: c, location: loc });
+                    return Err(MeshIoError::NonFiniteCoordinate {
+                        format: F,
+                        element: format!("vertex {}", positions.len()),
+                        value: c,
+                        location: loc,
+                    });
                 }
                 if positions.len() >= limits.max_vertices {
-                    return Err(MeshIoError::LimitExceeded { element: "vertex", declared: positions.len() as u64 + 1, limit: limits.max_vertices });
+                    return Err(MeshIoError::LimitExceeded {
+                        element: "vertex",
+                        declared: positions.len() as u64 + 1,
+                        limit: limits.max_vertices,
+                    });
                 }
                 if n >= 6 {
                     if colours.len() < positions.len() {
@@ -191,14 +253,22 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
                     texcoords.push([vals[0], vals[1]]);
                 }
                 if normals.len() + texcoords.len() > 3 * limits.max_vertices {
-                    return Err(MeshIoError::LimitExceeded { element: "vertex attribute", declared: (normals.len() + texcoords.len()) as u64, limit: 3 * limits.max_vertices });
+                    return Err(MeshIoError::LimitExceeded {
+                        element: "vertex attribute",
+                        declared: (normals.len() + texcoords.len()) as u64,
+                        limit: 3 * limits.max_vertices,
+                    });
                 }
             }
             b"f" | b"fo" => {
                 corners.clear();
                 for t in toks {
                     let mut parts = t.split(|&b| b == b'/');
-                    let (pv, pt, pn) = (parts.next().unwrap_or_default(), parts.next().unwrap_or_default(), parts.next().unwrap_or_default());
+                    let (pv, pt, pn) = (
+                        parts.next().unwrap_or_default(),
+                        parts.next().unwrap_or_default(),
+                        parts.next().unwrap_or_default(),
+                    );
                     if parts.next().is_some() {
                         return Err(syntax(format!("face {face_no}: corner '{}' has more than 3 parts", excerpt(t))));
                     }
@@ -224,10 +294,19 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
                     corners.push((v, vt, vn));
                 }
                 if corners.len() < 3 {
-                    return Err(MeshIoError::FaceTooSmall { format: F, face: face_no, count: corners.len() as i64, location: loc });
+                    return Err(MeshIoError::FaceTooSmall {
+                        format: F,
+                        face: face_no,
+                        count: corners.len() as i64,
+                        location: loc,
+                    });
                 }
                 if faces.len() + corners.len() - 2 > limits.max_faces {
-                    return Err(MeshIoError::LimitExceeded { element: "triangle", declared: (faces.len() + corners.len() - 2) as u64, limit: limits.max_faces });
+                    return Err(MeshIoError::LimitExceeded {
+                        element: "triangle",
+                        declared: (faces.len() + corners.len() - 2) as u64,
+                        limit: limits.max_faces,
+                    });
                 }
                 for &(v, vt, vn) in &corners {
                     nmap.note(v, vn, &normals);
@@ -246,7 +325,11 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
     let mut vertex_props = Vec::new();
     let mut add = |names: &[&str], cols: Vec<Vec<f64>>| {
         for (name, values) in names.iter().zip(cols) {
-            vertex_props.push(VertexProperty { name: (*name).into(), kind: ScalarKind::F64, values });
+            vertex_props.push(VertexProperty {
+                name: (*name).into(),
+                kind: ScalarKind::F64,
+                values,
+            });
         }
     };
     if let Some(n) = nmap.resolve(nv, &normals) {
@@ -256,9 +339,16 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
         add(&["s", "t"], (0..2).map(|k| t.iter().map(|v| v[k]).collect()).collect());
     }
     if !colours.is_empty() && !colour_missing && colours.len() == nv {
-        add(&["red", "green", "blue"], (0..3).map(|k| colours.iter().map(|v| v[k]).collect()).collect());
+        add(
+            &["red", "green", "blue"],
+            (0..3).map(|k| colours.iter().map(|v| v[k]).collect()).collect(),
+        );
     }
-    Ok(Mesh { positions, faces, vertex_props })
+    Ok(Mesh {
+        positions,
+        faces,
+        vertex_props,
+    })
 }
 
 fn find<'a>(mesh: &'a Mesh, names: &[&str]) -> Option<Vec<&'a VertexProperty>> {

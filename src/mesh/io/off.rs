@@ -25,60 +25,103 @@ fn content_line<R: Read>(input: &mut Input<R>) -> Result<Option<(usize, &[u8])>,
 }
 
 fn parse_count(tok: Option<&[u8]>, what: &str, no: usize) -> Result<u64, MeshIoError> {
-    let tok = tok.ok_or_else(|| MeshIoError::Header { format: F, line: Some(no), message: format!("missing {what} count") })?;
-    token_str(tok).and_then(|s| s.parse::<u64>().ok()).ok_or_else(|| MeshIoError::Header {
+    let tok = tok.ok_or_else(|| MeshIoError::Header {
         format: F,
         line: Some(no),
-        message: format!("{what} count '{}' is not a non-negative integer", excerpt(tok)),
-    })
+        message: format!("missing {what} count"),
+    })?;
+    token_str(tok)
+        .and_then(|s| s.parse::<u64>().ok())
+        .ok_or_else(|| MeshIoError::Header {
+            format: F,
+            line: Some(no),
+            message: format!("{what} count '{}' is not a non-negative integer", excerpt(tok)),
+        })
 }
 
 pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh, MeshIoError> {
     let Some((no, line)) = content_line(input)? else {
-        return Err(MeshIoError::Header { format: F, line: None, message: "no 'OFF' line".into() });
+        return Err(MeshIoError::Header {
+            format: F,
+            line: None,
+            message: "no 'OFF' line".into(),
+        });
     };
     let mut toks = tokens(line);
     let magic = toks.next().unwrap_or_default();
     if magic != b"OFF" {
         return Err(if magic.ends_with(b"OFF") {
-            MeshIoError::Unsupported { format: F, message: format!("the '{}' variant (only plain OFF is read)", excerpt(magic)) }
+            MeshIoError::Unsupported {
+                format: F,
+                message: format!("the '{}' variant (only plain OFF is read)", excerpt(magic)),
+            }
         } else {
-            MeshIoError::Header { format: F, line: Some(no), message: format!("expected 'OFF', found '{}'", excerpt(magic)) }
+            MeshIoError::Header {
+                format: F,
+                line: Some(no),
+                message: format!("expected 'OFF', found '{}'", excerpt(magic)),
+            }
         });
     }
     let rest: Vec<Vec<u8>> = toks.map(|t| t.to_vec()).collect();
     let (counts, cno): (Vec<Vec<u8>>, usize) = if rest.is_empty() {
         let Some((cno, line)) = content_line(input)? else {
-            return Err(MeshIoError::Header { format: F, line: None, message: "no counts line".into() });
+            return Err(MeshIoError::Header {
+                format: F,
+                line: None,
+                message: "no counts line".into(),
+            });
         };
         (tokens(line).map(|t| t.to_vec()).collect(), cno)
     } else {
         (rest, no)
     };
     if counts.len() > 3 {
-        return Err(MeshIoError::Header { format: F, line: Some(cno), message: "the counts line has more than 3 values".into() });
+        return Err(MeshIoError::Header {
+            format: F,
+            line: Some(cno),
+            message: "the counts line has more than 3 values".into(),
+        });
     }
     let mut it = counts.iter().map(|v| v.as_slice());
     let nv = parse_count(it.next(), "vertex", cno)?;
     let nf = parse_count(it.next(), "face", cno)?;
     if nv > limits.max_vertices as u64 {
-        return Err(MeshIoError::LimitExceeded { element: "vertex", declared: nv, limit: limits.max_vertices });
+        return Err(MeshIoError::LimitExceeded {
+            element: "vertex",
+            declared: nv,
+            limit: limits.max_vertices,
+        });
     }
     if nf > limits.max_faces as u64 {
-        return Err(MeshIoError::LimitExceeded { element: "face", declared: nf, limit: limits.max_faces });
+        return Err(MeshIoError::LimitExceeded {
+            element: "face",
+            declared: nf,
+            limit: limits.max_faces,
+        });
     }
     // "0 0 0\n" is the shortest vertex line, "3 0 0 0\n" the shortest face line.
     let mut positions = Vec::with_capacity(prealloc(input, nv, 6));
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(prealloc(input, nf, 8));
     for i in 0..nv {
         let Some((no, line)) = content_line(input)? else {
-            return Err(MeshIoError::Truncated { format: F, element: "vertex", index: i, declared: nv, location: Location::Line(input.line() + 1) });
+            return Err(MeshIoError::Truncated {
+                format: F,
+                element: "vertex",
+                index: i,
+                declared: nv,
+                location: Location::Line(input.line() + 1),
+            });
         };
         let loc = Location::Line(no);
         let mut p = [0.0f64; 3];
         let mut toks = tokens(line);
         for c in &mut p {
-            let t = toks.next().ok_or_else(|| MeshIoError::Syntax { format: F, location: loc, message: format!("vertex {i}: fewer than 3 coordinates") })?;
+            let t = toks.next().ok_or_else(|| MeshIoError::Syntax {
+                format: F,
+                location: loc,
+                message: format!("vertex {i}: fewer than 3 coordinates"),
+            })?;
             *c = token_str(t).and_then(|s| s.parse().ok()).ok_or_else(|| MeshIoError::Syntax {
                 format: F,
                 location: loc,
@@ -86,17 +129,32 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
             })?;
         }
         if let Some(&c) = p.iter().find(|c| !c.is_finite()) {
-            return Err(MeshIoError::NonFiniteCoordinate { format: F, element: format!("vertex {i}"), value: c, location: loc });
+            return Err(MeshIoError::NonFiniteCoordinate {
+                format: F,
+                element: format!("vertex {i}"),
+                value: c,
+                location: loc,
+            });
         }
         positions.push(Vec3::new(p[0], p[1], p[2]));
     }
     let mut poly: Vec<u32> = Vec::new();
     for i in 0..nf {
         let Some((no, line)) = content_line(input)? else {
-            return Err(MeshIoError::Truncated { format: F, element: "face", index: i, declared: nf, location: Location::Line(input.line() + 1) });
+            return Err(MeshIoError::Truncated {
+                format: F,
+                element: "face",
+                index: i,
+                declared: nf,
+                location: Location::Line(input.line() + 1),
+            });
         };
         let loc = Location::Line(no);
-        let syntax = |message: String| MeshIoError::Syntax { format: F, location: loc, message };
+        let syntax = |message: String| MeshIoError::Syntax {
+            format: F,
+            location: loc,
+            message,
+        };
         let mut toks = tokens(line);
         let k: i64 = toks
             .next()
@@ -104,19 +162,36 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| syntax(format!("face {i}: the corner count is not an integer")))?;
         if k < 3 {
-            return Err(MeshIoError::FaceTooSmall { format: F, face: i, count: k, location: loc });
+            return Err(MeshIoError::FaceTooSmall {
+                format: F,
+                face: i,
+                count: k,
+                location: loc,
+            });
         }
         poly.clear();
         for _ in 0..k {
             let t = toks.next().ok_or_else(|| syntax(format!("face {i}: fewer than {k} indices")))?;
-            let idx: i64 = token_str(t).and_then(|s| s.parse().ok()).ok_or_else(|| syntax(format!("face {i}: '{}' is not an index", excerpt(t))))?;
+            let idx: i64 = token_str(t)
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| syntax(format!("face {i}: '{}' is not an index", excerpt(t))))?;
             if idx < 0 || idx as u64 >= nv {
-                return Err(MeshIoError::IndexOutOfRange { format: F, face: i, index: idx, vertex_count: nv, location: loc });
+                return Err(MeshIoError::IndexOutOfRange {
+                    format: F,
+                    face: i,
+                    index: idx,
+                    vertex_count: nv,
+                    location: loc,
+                });
             }
             poly.push(idx as u32);
         }
         if faces.len() + poly.len() - 2 > limits.max_faces {
-            return Err(MeshIoError::LimitExceeded { element: "triangle", declared: (faces.len() + poly.len() - 2) as u64, limit: limits.max_faces });
+            return Err(MeshIoError::LimitExceeded {
+                element: "triangle",
+                declared: (faces.len() + poly.len() - 2) as u64,
+                limit: limits.max_faces,
+            });
         }
         for j in 1..poly.len() - 1 {
             faces.push([poly[0], poly[j], poly[j + 1]]);

@@ -44,8 +44,8 @@ use std::io::{Cursor, Read, Write};
 
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{
-    Addable, DefaultElement, ElementDef, Encoding, Header, PropertyAccess, PropertyAccessResult, PropertyDef, PropertyType,
-    ScalarType, Version,
+    Addable, DefaultElement, ElementDef, Encoding, Header, PropertyAccess, PropertyAccessResult, PropertyDef, PropertyType, ScalarType,
+    Version,
 };
 use ply_rs_bw::writer::Writer;
 
@@ -158,7 +158,11 @@ fn decode_int<const BIG: bool>(k: ScalarKind, b: &[u8]) -> i64 {
 // ---------------------------------------------------------------------------------------
 
 fn header_err(line: Option<usize>, message: impl Into<String>) -> MeshIoError {
-    MeshIoError::Header { format: F, line, message: message.into() }
+    MeshIoError::Header {
+        format: F,
+        line,
+        message: message.into(),
+    }
 }
 
 /// Cuts the header out of the input (through `end_header`), checks what ply-rs-bw would
@@ -324,7 +328,11 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
                     } else {
                         Slot::Skip
                     };
-                    PropPlan { kind: ik, count: Some(ck), slot }
+                    PropPlan {
+                        kind: ik,
+                        count: Some(ck),
+                        slot,
+                    }
                 }
             };
             props.push(p);
@@ -332,20 +340,29 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
         match role {
             Role::Vertex => {
                 if let Some(i) = seen.iter().position(|s| !s) {
-                    return Err(header_err(None, format!("the vertex element has no '{}' property", ["x", "y", "z"][i])));
+                    return Err(header_err(
+                        None,
+                        format!("the vertex element has no '{}' property", ["x", "y", "z"][i]),
+                    ));
                 }
                 vertex_count = count;
             }
             Role::Face => {
                 if !have_indices {
                     // The trap ply-rs-bw's default setters set: silently reading no faces.
-                    return Err(header_err(None, "the face element has no 'vertex_indices' (or 'vertex_index') list"));
+                    return Err(header_err(
+                        None,
+                        "the face element has no 'vertex_indices' (or 'vertex_index') list",
+                    ));
                 }
                 face_count = count;
             }
             Role::Other => {}
         }
-        let fixed = props.iter().all(|p| p.count.is_none()).then(|| props.iter().map(|p| size_of(p.kind)).sum());
+        let fixed = props
+            .iter()
+            .all(|p| p.count.is_none())
+            .then(|| props.iter().map(|p| size_of(p.kind)).sum());
         let min_bin = props
             .iter()
             .map(|p| match p.count {
@@ -354,9 +371,21 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
                 Some(c) => size_of(c) as u64,
             })
             .sum();
-        elems.push(ElemPlan { name: name.clone(), count, role, props, fixed, min_bin });
+        elems.push(ElemPlan {
+            name: name.clone(),
+            count,
+            role,
+            props,
+            fixed,
+            min_bin,
+        });
     }
-    Ok(Plan { elems, vertex_count, face_count, prop_names })
+    Ok(Plan {
+        elems,
+        vertex_count,
+        face_count,
+        prop_names,
+    })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -378,7 +407,12 @@ impl Builder {
     #[inline]
     fn push_vertex(&mut self, p: [f64; 3], index: u64, location: impl Fn() -> Location) -> Result<(), MeshIoError> {
         if let Some(&c) = p.iter().find(|c| !c.is_finite()) {
-            return Err(MeshIoError::NonFiniteCoordinate { format: F, element: format!("vertex {index}"), value: c, location: location() });
+            return Err(MeshIoError::NonFiniteCoordinate {
+                format: F,
+                element: format!("vertex {index}"),
+                value: c,
+                location: location(),
+            });
         }
         self.positions.push(Vec3::new(p[0], p[1], p[2]));
         Ok(())
@@ -420,10 +454,18 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
     let header = read_header(input)?;
     let plan = plan(&header)?;
     if plan.vertex_count > limits.max_vertices as u64 {
-        return Err(MeshIoError::LimitExceeded { element: "vertex", declared: plan.vertex_count, limit: limits.max_vertices });
+        return Err(MeshIoError::LimitExceeded {
+            element: "vertex",
+            declared: plan.vertex_count,
+            limit: limits.max_vertices,
+        });
     }
     if plan.face_count > limits.max_faces as u64 {
-        return Err(MeshIoError::LimitExceeded { element: "face", declared: plan.face_count, limit: limits.max_faces });
+        return Err(MeshIoError::LimitExceeded {
+            element: "face",
+            declared: plan.face_count,
+            limit: limits.max_faces,
+        });
     }
     let ascii = header.encoding == Encoding::Ascii;
     // A header whose counts cannot fit in the rest of the file is caught before reading.
@@ -468,7 +510,11 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
         .zip(b.props)
         .map(|((name, kind), values)| VertexProperty { name, kind, values })
         .collect();
-    Ok(Mesh { positions: b.positions, faces: b.faces, vertex_props })
+    Ok(Mesh {
+        positions: b.positions,
+        faces: b.faces,
+        vertex_props,
+    })
 }
 
 fn truncated(e: &ElemPlan, index: u64, location: Location) -> MeshIoError {
@@ -477,7 +523,13 @@ fn truncated(e: &ElemPlan, index: u64, location: Location) -> MeshIoError {
         Role::Face => "face",
         Role::Other => "element",
     };
-    MeshIoError::Truncated { format: F, element, index, declared: e.count, location }
+    MeshIoError::Truncated {
+        format: F,
+        element,
+        index,
+        declared: e.count,
+        location,
+    }
 }
 
 fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan, b: &mut Builder) -> Result<(), MeshIoError> {
@@ -486,7 +538,9 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
             (Role::Vertex, Some(rec)) => {
                 for i in 0..e.count {
                     let off = input.offset();
-                    let Some(bytes) = input.need(rec)? else { return Err(truncated(e, i, Location::Byte(off))) };
+                    let Some(bytes) = input.need(rec)? else {
+                        return Err(truncated(e, i, Location::Byte(off)));
+                    };
                     let mut p = [0.0f64; 3];
                     let mut o = 0;
                     for f in &e.props {
@@ -535,10 +589,17 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
                     for f in &e.props {
                         match (f.slot, f.count) {
                             (Slot::FaceIndices, Some(ck)) => {
-                                let Some(cb) = input.need(size_of(ck))? else { return Err(truncated(e, i, Location::Byte(off))) };
+                                let Some(cb) = input.need(size_of(ck))? else {
+                                    return Err(truncated(e, i, Location::Byte(off)));
+                                };
                                 let k = decode_int::<BIG>(ck, cb);
                                 if k < 3 {
-                                    return Err(MeshIoError::FaceTooSmall { format: F, face: i, count: k, location: Location::Byte(off) });
+                                    return Err(MeshIoError::FaceTooSmall {
+                                        format: F,
+                                        face: i,
+                                        count: k,
+                                        location: Location::Byte(off),
+                                    });
                                 }
                                 let isz = size_of(f.kind);
                                 b.poly.clear();
@@ -555,7 +616,9 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
                                     // A huge declared list is read item by item, so memory
                                     // follows the bytes actually present.
                                     for _ in 0..k {
-                                        let Some(c) = input.need(isz)? else { return Err(truncated(e, i, Location::Byte(off))) };
+                                        let Some(c) = input.need(isz)? else {
+                                            return Err(truncated(e, i, Location::Byte(off)));
+                                        };
                                         let idx = b.check_index(decode_int::<BIG>(f.kind, c), || Location::Byte(off))?;
                                         b.poly.push(idx);
                                     }
@@ -605,11 +668,24 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
     Ok(())
 }
 
-fn skip_list<R: Read, const BIG: bool>(input: &mut Input<R>, ck: ScalarKind, ik: ScalarKind, e: &ElemPlan, i: u64, off: u64) -> Result<(), MeshIoError> {
-    let Some(cb) = input.need(size_of(ck))? else { return Err(truncated(e, i, Location::Byte(off))) };
+fn skip_list<R: Read, const BIG: bool>(
+    input: &mut Input<R>,
+    ck: ScalarKind,
+    ik: ScalarKind,
+    e: &ElemPlan,
+    i: u64,
+    off: u64,
+) -> Result<(), MeshIoError> {
+    let Some(cb) = input.need(size_of(ck))? else {
+        return Err(truncated(e, i, Location::Byte(off)));
+    };
     let k = decode_int::<BIG>(ck, cb);
     if k < 0 {
-        return Err(MeshIoError::Syntax { format: F, location: Location::Byte(off), message: format!("{} {i}: negative list length {k}", e.name) });
+        return Err(MeshIoError::Syntax {
+            format: F,
+            location: Location::Byte(off),
+            message: format!("{} {i}: negative list length {k}", e.name),
+        });
     }
     if !input.skip(k as u64 * size_of(ik) as u64)? {
         return Err(truncated(e, i, Location::Byte(off)));
@@ -643,7 +719,11 @@ fn read_ascii_body<R: Read>(input: &mut Input<R>, plan: &Plan, b: &mut Builder) 
                 }
             };
             let loc = Location::Line(no);
-            let syntax = |message: String| MeshIoError::Syntax { format: F, location: loc, message };
+            let syntax = |message: String| MeshIoError::Syntax {
+                format: F,
+                location: loc,
+                message,
+            };
             let mut toks = tokens(line);
             let mut p = [0.0f64; 3];
             if e.role == Role::Face {
@@ -671,7 +751,12 @@ fn read_ascii_body<R: Read>(input: &mut Input<R>, plan: &Plan, b: &mut Builder) 
                             as i64;
                         if f.slot == Slot::FaceIndices {
                             if k < 3 {
-                                return Err(MeshIoError::FaceTooSmall { format: F, face: i, count: k, location: loc });
+                                return Err(MeshIoError::FaceTooSmall {
+                                    format: F,
+                                    face: i,
+                                    count: k,
+                                    location: loc,
+                                });
                             }
                             b.poly.clear();
                         } else if k < 0 {
@@ -738,17 +823,29 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
         }
         names.push(&p.name);
         if let Some((lo, hi)) = int_range(p.kind)
-            && let Some((i, v)) = p.values.iter().enumerate().find(|(_, v)| !(v.fract() == 0.0 && **v >= lo as f64 && **v <= hi as f64))
+            && let Some((i, v)) = p
+                .values
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.fract() == 0.0 && **v >= lo as f64 && **v <= hi as f64))
         {
             return Err(bad(format!("property '{}' of vertex {i} is {v}, not a {:?}", p.name, p.kind)));
         }
     }
-    let pos_kind = if mesh.positions.iter().all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits())) {
+    let pos_kind = if mesh
+        .positions
+        .iter()
+        .all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits()))
+    {
         ScalarKind::F32
     } else {
         ScalarKind::F64
     };
-    let idx_kind = if mesh.positions.len() <= i32::MAX as usize { ScalarKind::I32 } else { ScalarKind::U32 };
+    let idx_kind = if mesh.positions.len() <= i32::MAX as usize {
+        ScalarKind::I32
+    } else {
+        ScalarKind::U32
+    };
 
     let mut header = Header::new();
     header.encoding = match encoding {
@@ -761,17 +858,26 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
     let mut vertex = ElementDef::new("vertex".into());
     vertex.count = mesh.positions.len();
     for n in ["x", "y", "z"] {
-        vertex.properties.add(PropertyDef::new(n.into(), PropertyType::Scalar(scalar_of(pos_kind))));
+        vertex
+            .properties
+            .add(PropertyDef::new(n.into(), PropertyType::Scalar(scalar_of(pos_kind))));
     }
     for p in &mesh.vertex_props {
-        vertex.properties.add(PropertyDef::new(p.name.clone(), PropertyType::Scalar(scalar_of(p.kind))));
+        vertex
+            .properties
+            .add(PropertyDef::new(p.name.clone(), PropertyType::Scalar(scalar_of(p.kind))));
     }
     header.elements.add(vertex);
     let mut face = ElementDef::new("face".into());
     face.count = mesh.faces.len();
-    face.properties.add(PropertyDef::new("vertex_indices".into(), PropertyType::List(ScalarType::UChar, scalar_of(idx_kind))));
+    face.properties.add(PropertyDef::new(
+        "vertex_indices".into(),
+        PropertyType::List(ScalarType::UChar, scalar_of(idx_kind)),
+    ));
     header.elements.add(face);
-    Writer::<DefaultElement>::new().write_header(out, &header).map_err(MeshIoError::Io)?;
+    Writer::<DefaultElement>::new()
+        .write_header(out, &header)
+        .map_err(MeshIoError::Io)?;
 
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 20);
     match encoding {
@@ -787,7 +893,11 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
 fn encode<const BIG: bool>(buf: &mut Vec<u8>, k: ScalarKind, v: f64) {
     macro_rules! put {
         ($x:expr) => {
-            if BIG { buf.extend_from_slice(&$x.to_be_bytes()) } else { buf.extend_from_slice(&$x.to_le_bytes()) }
+            if BIG {
+                buf.extend_from_slice(&$x.to_be_bytes())
+            } else {
+                buf.extend_from_slice(&$x.to_le_bytes())
+            }
         };
     }
     // Integer values were checked to be integral and in range before writing.
@@ -803,7 +913,13 @@ fn encode<const BIG: bool>(buf: &mut Vec<u8>, k: ScalarKind, v: f64) {
     }
 }
 
-fn write_binary_body<W: Write, const BIG: bool>(mesh: &Mesh, out: &mut W, buf: &mut Vec<u8>, pos_kind: ScalarKind, idx_kind: ScalarKind) -> Result<(), MeshIoError> {
+fn write_binary_body<W: Write, const BIG: bool>(
+    mesh: &Mesh,
+    out: &mut W,
+    buf: &mut Vec<u8>,
+    pos_kind: ScalarKind,
+    idx_kind: ScalarKind,
+) -> Result<(), MeshIoError> {
     for (i, p) in mesh.positions.iter().enumerate() {
         for &c in p.iter() {
             encode::<BIG>(buf, pos_kind, c);
@@ -942,11 +1058,15 @@ pub fn read_with_ply_rs_payload<R: Read>(reader: R) -> Result<Mesh, MeshIoError>
     for (name, def) in &header.elements {
         match name.as_str() {
             "vertex" => {
-                let vs = Parser::<GenericVertex>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?;
+                let vs = Parser::<GenericVertex>::new()
+                    .read_payload_for_element(&mut reader, def, &header)
+                    .map_err(perr)?;
                 mesh.positions = vs.into_iter().map(|v| Vec3::new(v.0[0], v.0[1], v.0[2])).collect();
             }
             "face" => {
-                let fs = Parser::<GenericFace>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?;
+                let fs = Parser::<GenericFace>::new()
+                    .read_payload_for_element(&mut reader, def, &header)
+                    .map_err(perr)?;
                 for f in fs {
                     let l = f.0.ok_or_else(|| MeshIoError::Parse("face without vertex_indices".into()))?;
                     if l.len() < 3 {
@@ -958,7 +1078,9 @@ pub fn read_with_ply_rs_payload<R: Read>(reader: R) -> Result<Mesh, MeshIoError>
                 }
             }
             _ => {
-                Parser::<DefaultElement>::new().read_payload_for_element(&mut reader, def, &header).map_err(perr)?;
+                Parser::<DefaultElement>::new()
+                    .read_payload_for_element(&mut reader, def, &header)
+                    .map_err(perr)?;
             }
         }
     }

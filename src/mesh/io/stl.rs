@@ -109,7 +109,11 @@ impl Welder {
         let idx = *self.map.entry(key).or_insert(next as u32);
         if idx as usize == next {
             if next >= self.max_vertices {
-                return Err(MeshIoError::LimitExceeded { element: "vertex", declared: next as u64 + 1, limit: self.max_vertices });
+                return Err(MeshIoError::LimitExceeded {
+                    element: "vertex",
+                    declared: next as u64 + 1,
+                    limit: self.max_vertices,
+                });
             }
             self.positions.push(Vec3::new(p[0], p[1], p[2]));
         }
@@ -123,7 +127,12 @@ impl Welder {
 
 fn check_finite(p: &[f64; 3], tri: u64, corner: usize, location: Location) -> Result<(), MeshIoError> {
     match p.iter().find(|c| !c.is_finite()) {
-        Some(&c) => Err(MeshIoError::NonFiniteCoordinate { format: F, element: format!("triangle {tri} corner {corner}"), value: c, location }),
+        Some(&c) => Err(MeshIoError::NonFiniteCoordinate {
+            format: F,
+            element: format!("triangle {tri} corner {corner}"),
+            value: c,
+            location,
+        }),
         None => Ok(()),
     }
 }
@@ -131,19 +140,35 @@ fn check_finite(p: &[f64; 3], tri: u64, corner: usize, location: Location) -> Re
 pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh, MeshIoError> {
     let total = input.total();
     let first = input.peek(DETECT_BYTES)?;
-    if is_binary(first, total) { read_binary(input, limits) } else { read_ascii(input, limits) }
+    if is_binary(first, total) {
+        read_binary(input, limits)
+    } else {
+        read_ascii(input, limits)
+    }
 }
 
 fn read_binary<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh, MeshIoError> {
     let Some(_header) = input.need(80)? else {
-        return Err(MeshIoError::Header { format: F, line: None, message: "shorter than the 80-byte binary header".into() });
+        return Err(MeshIoError::Header {
+            format: F,
+            line: None,
+            message: "shorter than the 80-byte binary header".into(),
+        });
     };
     let Some(nb) = input.need(4)? else {
-        return Err(MeshIoError::Header { format: F, line: None, message: "no triangle count after the 80-byte header".into() });
+        return Err(MeshIoError::Header {
+            format: F,
+            line: None,
+            message: "no triangle count after the 80-byte header".into(),
+        });
     };
     let n = u32::from_le_bytes([nb[0], nb[1], nb[2], nb[3]]) as u64;
     if n > limits.max_faces as u64 {
-        return Err(MeshIoError::LimitExceeded { element: "triangle", declared: n, limit: limits.max_faces });
+        return Err(MeshIoError::LimitExceeded {
+            element: "triangle",
+            declared: n,
+            limit: limits.max_faces,
+        });
     }
     if let Some(rem) = input.remaining_hint()
         && rem != 50 * n
@@ -158,7 +183,13 @@ fn read_binary<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mes
     for t in 0..n {
         let off = input.offset();
         let Some(rec) = input.need(50)? else {
-            return Err(MeshIoError::Truncated { format: F, element: "triangle", index: t, declared: n, location: Location::Byte(off) });
+            return Err(MeshIoError::Truncated {
+                format: F,
+                element: "triangle",
+                index: t,
+                declared: n,
+                location: Location::Byte(off),
+            });
         };
         let mut c = [0.0f64; 9];
         for (k, v) in c.iter_mut().enumerate() {
@@ -209,7 +240,11 @@ fn read_ascii<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh
         last_line = no;
         let loc = Location::Line(no);
         for tok in tokens(line) {
-            let syntax = |what: &str| MeshIoError::Syntax { format: F, location: loc, message: format!("expected {what}, found '{}'", excerpt(tok)) };
+            let syntax = |what: &str| MeshIoError::Syntax {
+                format: F,
+                location: loc,
+                message: format!("expected {what}, found '{}'", excerpt(tok)),
+            };
             st = match (st, tok) {
                 (St::Top, b"solid") => {
                     solids += 1;
@@ -226,7 +261,9 @@ fn read_ascii<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh
                 (St::Normal, b"normal") => St::NormalCoord(0),
                 (St::Normal, _) => return Err(syntax("'normal'")),
                 (St::NormalCoord(k), _) => {
-                    token_str(tok).and_then(|s| s.parse::<f64>().ok()).ok_or_else(|| syntax("a number"))?;
+                    token_str(tok)
+                        .and_then(|s| s.parse::<f64>().ok())
+                        .ok_or_else(|| syntax("a number"))?;
                     if k == 2 { St::Outer } else { St::NormalCoord(k + 1) }
                 }
                 (St::Outer, b"outer") => St::Loop,
@@ -240,7 +277,9 @@ fn read_ascii<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh
                 (St::InLoop, b"endloop") => St::EndFacet,
                 (St::InLoop, _) => return Err(syntax("'vertex' or 'endloop'")),
                 (St::Coord(k), _) => {
-                    p[k as usize] = token_str(tok).and_then(|s| s.parse::<f64>().ok()).ok_or_else(|| syntax("a number"))?;
+                    p[k as usize] = token_str(tok)
+                        .and_then(|s| s.parse::<f64>().ok())
+                        .ok_or_else(|| syntax("a number"))?;
                     if k == 2 {
                         check_finite(&p, facet, corners.len(), loc)?;
                         corners.push(p);
@@ -251,7 +290,12 @@ fn read_ascii<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh
                 }
                 (St::EndFacet, b"endfacet") => {
                     if corners.len() < 3 {
-                        return Err(MeshIoError::FaceTooSmall { format: F, face: facet, count: corners.len() as i64, location: loc });
+                        return Err(MeshIoError::FaceTooSmall {
+                            format: F,
+                            face: facet,
+                            count: corners.len() as i64,
+                            location: loc,
+                        });
                     }
                     if w.faces.len() + corners.len() - 2 > limits.max_faces {
                         return Err(MeshIoError::LimitExceeded {
@@ -274,8 +318,18 @@ fn read_ascii<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mesh
     match st {
         // A missing final `endsolid` is common and harmless.
         St::Top | St::Solid if solids > 0 => Ok(w.finish()),
-        St::Top | St::Solid => Err(MeshIoError::Header { format: F, line: None, message: "no 'solid' found".into() }),
-        _ => Err(MeshIoError::Truncated { format: F, element: "facet", index: facet, declared: facet + 1, location: Location::Line(last_line + 1) }),
+        St::Top | St::Solid => Err(MeshIoError::Header {
+            format: F,
+            line: None,
+            message: "no 'solid' found".into(),
+        }),
+        _ => Err(MeshIoError::Truncated {
+            format: F,
+            element: "facet",
+            index: facet,
+            declared: facet + 1,
+            location: Location::Line(last_line + 1),
+        }),
     }
 }
 
@@ -290,13 +344,18 @@ pub(crate) fn write<W: Write>(mesh: &Mesh, out: &mut W, binary: bool) -> Result<
     check_writable(mesh, F)?;
     let mut buf: Vec<u8> = Vec::with_capacity(1 << 20);
     if binary {
-        let n = u32::try_from(mesh.faces.len())
-            .map_err(|_| MeshIoError::Unwritable { format: F, message: "more than 2^32 triangles".into() })?;
+        let n = u32::try_from(mesh.faces.len()).map_err(|_| MeshIoError::Unwritable {
+            format: F,
+            message: "more than 2^32 triangles".into(),
+        })?;
         let mut header = [b' '; 80];
         let title = b"binary STL written by meshmend";
         header[..title.len()].copy_from_slice(title);
         if let Some(i) = mesh.positions.iter().position(|p| p.iter().any(|&c| !(c as f32).is_finite())) {
-            return Err(MeshIoError::Unwritable { format: F, message: format!("vertex {i} does not fit binary STL's 32-bit floats (write ascii STL)") });
+            return Err(MeshIoError::Unwritable {
+                format: F,
+                message: format!("vertex {i} does not fit binary STL's 32-bit floats (write ascii STL)"),
+            });
         }
         buf.extend_from_slice(&header);
         buf.extend_from_slice(&n.to_le_bytes());

@@ -11,8 +11,8 @@
 //! text: the same SQL runs on SQLite and PostgreSQL.
 
 pub mod postgres;
-pub mod sqlite;
 mod queries;
+pub mod sqlite;
 
 use futures::future::BoxFuture;
 
@@ -140,11 +140,22 @@ pub enum Cancel {
 /// How a job attempt ended, for [`JobStore::finish`].
 #[derive(Clone, Debug)]
 pub enum Finish {
-    Succeeded { result_key: String, result_format: String, result_bytes: i64, report: String, stage_seconds: String },
+    Succeeded {
+        result_key: String,
+        result_format: String,
+        result_bytes: i64,
+        report: String,
+        stage_seconds: String,
+    },
     /// A permanent failure (bad mesh, fill error): `failed` at once.
-    Failed { error: String },
+    Failed {
+        error: String,
+    },
     /// A failure worth retrying (panic): `queued` again unless attempts are exhausted.
-    Retry { error: String, run_at: i64 },
+    Retry {
+        error: String,
+        run_at: i64,
+    },
     Canceled,
     /// Shutdown: hand the job back to the queue; the attempt does not count.
     Release,
@@ -207,14 +218,7 @@ pub trait JobStore: Send + Sync + 'static {
 
     /// Ends an attempt; `false` if the attempt was no longer the job's current one (fenced).
     /// Terminal states get `expires_at = now + ttl_ms`.
-    fn finish<'a>(
-        &'a self,
-        id: &'a str,
-        attempt: i64,
-        now: i64,
-        ttl_ms: i64,
-        how: Finish,
-    ) -> BoxFuture<'a, StoreResult<bool>>;
+    fn finish<'a>(&'a self, id: &'a str, attempt: i64, now: i64, ttl_ms: i64, how: Finish) -> BoxFuture<'a, StoreResult<bool>>;
 
     /// Cancels a queued job at once, or asks the worker of a running one to stop.
     fn request_cancel<'a>(&'a self, id: &'a str, now: i64, ttl_ms: i64) -> BoxFuture<'a, StoreResult<Cancel>>;

@@ -70,28 +70,32 @@ impl JobStore for PgStore {
             let mut tx = self.pool.begin().await?;
             // Serializes this owner's submissions across replicas (idempotency key and
             // active-job checks); released at commit or rollback.
-            sqlx::query("SELECT pg_advisory_xact_lock(hashtextextended($1, 0))").bind(&j.owner).execute(&mut *tx).await?;
+            sqlx::query("SELECT pg_advisory_xact_lock(hashtextextended($1, 0))")
+                .bind(&j.owner)
+                .execute(&mut *tx)
+                .await?;
             if let Some(key) = &j.idempotency_key {
                 let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE owner = $1 AND idempotency_key = $2"));
-                if let Some(row) = sqlx::query_as::<_, JobRow>(q).bind(&j.owner).bind(key).fetch_optional(&mut *tx).await? {
+                if let Some(row) = sqlx::query_as::<_, JobRow>(q)
+                    .bind(&j.owner)
+                    .bind(key)
+                    .fetch_optional(&mut *tx)
+                    .await?
+                {
                     tx.commit().await?;
                     return Ok(Insert::Existing(Box::new(row)));
                 }
             }
-            let queued: i64 = sqlx::query(queries::COUNT_QUEUED)
-                .fetch_one(&mut *tx)
-                .await?
-                .try_get("n")?;
+            let queued: i64 = sqlx::query(queries::COUNT_QUEUED).fetch_one(&mut *tx).await?.try_get("n")?;
             if queued >= max_queued {
                 return Ok(Insert::QueueFull);
             }
             if j.max_active > 0 {
-                let active: i64 =
-                    sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
-                        .bind(&j.owner)
-                        .fetch_one(&mut *tx)
-                        .await?
-                        .try_get("n")?;
+                let active: i64 = sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
+                    .bind(&j.owner)
+                    .fetch_one(&mut *tx)
+                    .await?
+                    .try_get("n")?;
                 if active >= j.max_active {
                     return Ok(Insert::TooManyActive);
                 }
@@ -155,7 +159,9 @@ impl JobStore for PgStore {
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>> {
         Box::pin(async move {
             let rows = sqlx::query(queries::COUNT_BY_STATE).fetch_all(&self.pool).await?;
-            rows.iter().map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?))).collect()
+            rows.iter()
+                .map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?)))
+                .collect()
         })
     }
 
@@ -198,17 +204,15 @@ impl JobStore for PgStore {
         progress: f64,
     ) -> BoxFuture<'a, StoreResult<Heartbeat>> {
         Box::pin(async move {
-            let row = sqlx::query(
-                queries::HEARTBEAT,
-            )
-            .bind(now)
-            .bind(id)
-            .bind(attempt)
-            .bind(lease_ms)
-            .bind(stage)
-            .bind(progress.clamp(0.0, 1.0))
-            .fetch_optional(&self.pool)
-            .await?;
+            let row = sqlx::query(queries::HEARTBEAT)
+                .bind(now)
+                .bind(id)
+                .bind(attempt)
+                .bind(lease_ms)
+                .bind(stage)
+                .bind(progress.clamp(0.0, 1.0))
+                .fetch_optional(&self.pool)
+                .await?;
             Ok(match row {
                 None => Heartbeat::Lost,
                 Some(r) if r.try_get::<Option<i64>, _>("cancel_requested_at")?.is_some() => Heartbeat::CancelRequested,
@@ -229,77 +233,66 @@ impl JobStore for PgStore {
         })
     }
 
-    fn finish<'a>(
-        &'a self,
-        id: &'a str,
-        attempt: i64,
-        now: i64,
-        ttl_ms: i64,
-        how: Finish,
-    ) -> BoxFuture<'a, StoreResult<bool>> {
+    fn finish<'a>(&'a self, id: &'a str, attempt: i64, now: i64, ttl_ms: i64, how: Finish) -> BoxFuture<'a, StoreResult<bool>> {
         Box::pin(async move {
             let r = match how {
-                Finish::Succeeded { result_key, result_format, result_bytes, report, stage_seconds } => {
-                    sqlx::query(
-                        queries::FINISH_SUCCEEDED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(result_key)
-                    .bind(result_format)
-                    .bind(result_bytes)
-                    .bind(report)
-                    .bind(stage_seconds)
-                    .execute(&self.pool)
-                    .await?
+                Finish::Succeeded {
+                    result_key,
+                    result_format,
+                    result_bytes,
+                    report,
+                    stage_seconds,
+                } => {
+                    sqlx::query(queries::FINISH_SUCCEEDED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(result_key)
+                        .bind(result_format)
+                        .bind(result_bytes)
+                        .bind(report)
+                        .bind(stage_seconds)
+                        .execute(&self.pool)
+                        .await?
                 }
                 Finish::Failed { error } => {
-                    sqlx::query(
-                        queries::FINISH_FAILED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(error)
-                    .execute(&self.pool)
-                    .await?
+                    sqlx::query(queries::FINISH_FAILED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(error)
+                        .execute(&self.pool)
+                        .await?
                 }
                 Finish::Retry { error, run_at } => {
-                    sqlx::query(
-                        queries::FINISH_RETRY,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(error)
-                    .bind(run_at)
-                    .execute(&self.pool)
-                    .await?
+                    sqlx::query(queries::FINISH_RETRY)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(error)
+                        .bind(run_at)
+                        .execute(&self.pool)
+                        .await?
                 }
                 Finish::Canceled => {
-                    sqlx::query(
-                        queries::FINISH_CANCELED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .execute(&self.pool)
-                    .await?
+                    sqlx::query(queries::FINISH_CANCELED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .execute(&self.pool)
+                        .await?
                 }
                 Finish::Release => {
-                    sqlx::query(
-                        queries::FINISH_RELEASE,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .execute(&self.pool)
-                    .await?
+                    sqlx::query(queries::FINISH_RELEASE)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .execute(&self.pool)
+                        .await?
                 }
             };
             Ok(r.rows_affected() == 1)
@@ -308,14 +301,12 @@ impl JobStore for PgStore {
 
     fn request_cancel<'a>(&'a self, id: &'a str, now: i64, ttl_ms: i64) -> BoxFuture<'a, StoreResult<Cancel>> {
         Box::pin(async move {
-            let row = sqlx::query(
-                queries::REQUEST_CANCEL,
-            )
-            .bind(now)
-            .bind(id)
-            .bind(ttl_ms)
-            .fetch_optional(&self.pool)
-            .await?;
+            let row = sqlx::query(queries::REQUEST_CANCEL)
+                .bind(now)
+                .bind(id)
+                .bind(ttl_ms)
+                .fetch_optional(&self.pool)
+                .await?;
             let state: Option<String> = row.map(|r| r.try_get("state")).transpose()?;
             let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"));
             let job = sqlx::query_as::<_, JobRow>(q).bind(id).fetch_optional(&self.pool).await?;
@@ -330,14 +321,12 @@ impl JobStore for PgStore {
 
     fn reap<'a>(&'a self, now: i64, ttl_ms: i64, error: &'a str) -> BoxFuture<'a, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
-            let rows = sqlx::query(
-                queries::REAP,
-            )
-            .bind(now)
-            .bind(ttl_ms)
-            .bind(error)
-            .fetch_all(&self.pool)
-            .await?;
+            let rows = sqlx::query(queries::REAP)
+                .bind(now)
+                .bind(ttl_ms)
+                .bind(error)
+                .fetch_all(&self.pool)
+                .await?;
             let mut out = Vec::new();
             for r in rows {
                 let state: String = r.try_get("state")?;
@@ -353,26 +342,21 @@ impl JobStore for PgStore {
 
     fn expired(&self, now: i64, limit: i64) -> BoxFuture<'_, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
-            let rows = sqlx::query(
-                queries::EXPIRED,
-            )
-            .bind(now)
-            .bind(limit)
-            .fetch_all(&self.pool)
-            .await?;
-            rows.iter().map(|r| Ok(Swept { id: r.try_get("id")?, state: r.try_get("state")? })).collect()
+            let rows = sqlx::query(queries::EXPIRED).bind(now).bind(limit).fetch_all(&self.pool).await?;
+            rows.iter()
+                .map(|r| {
+                    Ok(Swept {
+                        id: r.try_get("id")?,
+                        state: r.try_get("state")?,
+                    })
+                })
+                .collect()
         })
     }
 
     fn mark_purged<'a>(&'a self, id: &'a str, now: i64) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
-            sqlx::query(
-                queries::MARK_PURGED,
-            )
-            .bind(now)
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
+            sqlx::query(queries::MARK_PURGED).bind(now).bind(id).execute(&self.pool).await?;
             Ok(())
         })
     }

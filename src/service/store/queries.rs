@@ -66,4 +66,5 @@ pub(super) const REAP: &str = "UPDATE jobs SET \
 pub(super) const EXPIRED: &str = "SELECT id, state FROM jobs WHERE expires_at < $1 AND purged_at IS NULL \
     AND state IN ('succeeded', 'failed', 'canceled') ORDER BY expires_at LIMIT $2";
 /// A finished job's blobs are gone.
-pub(super) const MARK_PURGED: &str = "UPDATE jobs SET purged_at = $1, updated_at = $1 WHERE id = $2 AND state IN ('succeeded', 'failed', 'canceled')";
+pub(super) const MARK_PURGED: &str =
+    "UPDATE jobs SET purged_at = $1, updated_at = $1 WHERE id = $2 AND state IN ('succeeded', 'failed', 'canceled')";

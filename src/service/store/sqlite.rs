@@ -11,15 +11,14 @@ use std::str::FromStr;
 use std::time::Duration;
 
 use futures::future::BoxFuture;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 
 use super::queries::{self, COLUMNS, INSERT_JOB};
 use super::*;
 
 /// Migrations for SQLite, embedded at compile time and applied at start.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/sqlite");
-
 
 pub struct SqliteStore {
     writer: SqlitePool,
@@ -28,7 +27,9 @@ pub struct SqliteStore {
 
 impl SqliteStore {
     pub async fn open(url: &str) -> StoreResult<SqliteStore> {
-        let base = SqliteConnectOptions::from_str(url)?.busy_timeout(Duration::from_secs(10)).foreign_keys(true);
+        let base = SqliteConnectOptions::from_str(url)?
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
         let write_opts = base
             .clone()
             .create_if_missing(true)
@@ -49,7 +50,6 @@ impl SqliteStore {
         Ok(SqliteStore { writer, reader })
     }
 }
-
 
 fn sql(s: String) -> sqlx::AssertSqlSafe<String> {
     sqlx::AssertSqlSafe(s)
@@ -73,25 +73,26 @@ impl JobStore for SqliteStore {
             let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
             if let Some(key) = &j.idempotency_key {
                 let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE owner = $1 AND idempotency_key = $2"));
-                if let Some(row) = sqlx::query_as::<_, JobRow>(q).bind(&j.owner).bind(key).fetch_optional(&mut *tx).await? {
+                if let Some(row) = sqlx::query_as::<_, JobRow>(q)
+                    .bind(&j.owner)
+                    .bind(key)
+                    .fetch_optional(&mut *tx)
+                    .await?
+                {
                     tx.commit().await?;
                     return Ok(Insert::Existing(Box::new(row)));
                 }
             }
-            let queued: i64 = sqlx::query(queries::COUNT_QUEUED)
-                .fetch_one(&mut *tx)
-                .await?
-                .try_get("n")?;
+            let queued: i64 = sqlx::query(queries::COUNT_QUEUED).fetch_one(&mut *tx).await?.try_get("n")?;
             if queued >= max_queued {
                 return Ok(Insert::QueueFull);
             }
             if j.max_active > 0 {
-                let active: i64 =
-                    sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
-                        .bind(&j.owner)
-                        .fetch_one(&mut *tx)
-                        .await?
-                        .try_get("n")?;
+                let active: i64 = sqlx::query(queries::COUNT_ACTIVE_OF_OWNER)
+                    .bind(&j.owner)
+                    .fetch_one(&mut *tx)
+                    .await?
+                    .try_get("n")?;
                 if active >= j.max_active {
                     return Ok(Insert::TooManyActive);
                 }
@@ -155,7 +156,9 @@ impl JobStore for SqliteStore {
     fn count_by_state(&self) -> BoxFuture<'_, StoreResult<Vec<(String, i64)>>> {
         Box::pin(async move {
             let rows = sqlx::query(queries::COUNT_BY_STATE).fetch_all(&self.reader).await?;
-            rows.iter().map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?))).collect()
+            rows.iter()
+                .map(|r| Ok((r.try_get::<String, _>("state")?, r.try_get::<i64, _>("n")?)))
+                .collect()
         })
     }
 
@@ -197,17 +200,15 @@ impl JobStore for SqliteStore {
         progress: f64,
     ) -> BoxFuture<'a, StoreResult<Heartbeat>> {
         Box::pin(async move {
-            let row = sqlx::query(
-                queries::HEARTBEAT,
-            )
-            .bind(now)
-            .bind(id)
-            .bind(attempt)
-            .bind(lease_ms)
-            .bind(stage)
-            .bind(progress.clamp(0.0, 1.0))
-            .fetch_optional(&self.writer)
-            .await?;
+            let row = sqlx::query(queries::HEARTBEAT)
+                .bind(now)
+                .bind(id)
+                .bind(attempt)
+                .bind(lease_ms)
+                .bind(stage)
+                .bind(progress.clamp(0.0, 1.0))
+                .fetch_optional(&self.writer)
+                .await?;
             Ok(match row {
                 None => Heartbeat::Lost,
                 Some(r) if r.try_get::<Option<i64>, _>("cancel_requested_at")?.is_some() => Heartbeat::CancelRequested,
@@ -228,77 +229,66 @@ impl JobStore for SqliteStore {
         })
     }
 
-    fn finish<'a>(
-        &'a self,
-        id: &'a str,
-        attempt: i64,
-        now: i64,
-        ttl_ms: i64,
-        how: Finish,
-    ) -> BoxFuture<'a, StoreResult<bool>> {
+    fn finish<'a>(&'a self, id: &'a str, attempt: i64, now: i64, ttl_ms: i64, how: Finish) -> BoxFuture<'a, StoreResult<bool>> {
         Box::pin(async move {
             let r = match how {
-                Finish::Succeeded { result_key, result_format, result_bytes, report, stage_seconds } => {
-                    sqlx::query(
-                        queries::FINISH_SUCCEEDED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(result_key)
-                    .bind(result_format)
-                    .bind(result_bytes)
-                    .bind(report)
-                    .bind(stage_seconds)
-                    .execute(&self.writer)
-                    .await?
+                Finish::Succeeded {
+                    result_key,
+                    result_format,
+                    result_bytes,
+                    report,
+                    stage_seconds,
+                } => {
+                    sqlx::query(queries::FINISH_SUCCEEDED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(result_key)
+                        .bind(result_format)
+                        .bind(result_bytes)
+                        .bind(report)
+                        .bind(stage_seconds)
+                        .execute(&self.writer)
+                        .await?
                 }
                 Finish::Failed { error } => {
-                    sqlx::query(
-                        queries::FINISH_FAILED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(error)
-                    .execute(&self.writer)
-                    .await?
+                    sqlx::query(queries::FINISH_FAILED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(error)
+                        .execute(&self.writer)
+                        .await?
                 }
                 Finish::Retry { error, run_at } => {
-                    sqlx::query(
-                        queries::FINISH_RETRY,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .bind(error)
-                    .bind(run_at)
-                    .execute(&self.writer)
-                    .await?
+                    sqlx::query(queries::FINISH_RETRY)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .bind(error)
+                        .bind(run_at)
+                        .execute(&self.writer)
+                        .await?
                 }
                 Finish::Canceled => {
-                    sqlx::query(
-                        queries::FINISH_CANCELED,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .bind(ttl_ms)
-                    .execute(&self.writer)
-                    .await?
+                    sqlx::query(queries::FINISH_CANCELED)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .bind(ttl_ms)
+                        .execute(&self.writer)
+                        .await?
                 }
                 Finish::Release => {
-                    sqlx::query(
-                        queries::FINISH_RELEASE,
-                    )
-                    .bind(now)
-                    .bind(id)
-                    .bind(attempt)
-                    .execute(&self.writer)
-                    .await?
+                    sqlx::query(queries::FINISH_RELEASE)
+                        .bind(now)
+                        .bind(id)
+                        .bind(attempt)
+                        .execute(&self.writer)
+                        .await?
                 }
             };
             Ok(r.rows_affected() == 1)
@@ -307,14 +297,12 @@ impl JobStore for SqliteStore {
 
     fn request_cancel<'a>(&'a self, id: &'a str, now: i64, ttl_ms: i64) -> BoxFuture<'a, StoreResult<Cancel>> {
         Box::pin(async move {
-            let row = sqlx::query(
-                queries::REQUEST_CANCEL,
-            )
-            .bind(now)
-            .bind(id)
-            .bind(ttl_ms)
-            .fetch_optional(&self.writer)
-            .await?;
+            let row = sqlx::query(queries::REQUEST_CANCEL)
+                .bind(now)
+                .bind(id)
+                .bind(ttl_ms)
+                .fetch_optional(&self.writer)
+                .await?;
             let state: Option<String> = row.map(|r| r.try_get("state")).transpose()?;
             let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"));
             let job = sqlx::query_as::<_, JobRow>(q).bind(id).fetch_optional(&self.writer).await?;
@@ -329,14 +317,12 @@ impl JobStore for SqliteStore {
 
     fn reap<'a>(&'a self, now: i64, ttl_ms: i64, error: &'a str) -> BoxFuture<'a, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
-            let rows = sqlx::query(
-                queries::REAP,
-            )
-            .bind(now)
-            .bind(ttl_ms)
-            .bind(error)
-            .fetch_all(&self.writer)
-            .await?;
+            let rows = sqlx::query(queries::REAP)
+                .bind(now)
+                .bind(ttl_ms)
+                .bind(error)
+                .fetch_all(&self.writer)
+                .await?;
             let mut out = Vec::new();
             for r in rows {
                 let state: String = r.try_get("state")?;
@@ -352,26 +338,21 @@ impl JobStore for SqliteStore {
 
     fn expired(&self, now: i64, limit: i64) -> BoxFuture<'_, StoreResult<Vec<Swept>>> {
         Box::pin(async move {
-            let rows = sqlx::query(
-                queries::EXPIRED,
-            )
-            .bind(now)
-            .bind(limit)
-            .fetch_all(&self.reader)
-            .await?;
-            rows.iter().map(|r| Ok(Swept { id: r.try_get("id")?, state: r.try_get("state")? })).collect()
+            let rows = sqlx::query(queries::EXPIRED).bind(now).bind(limit).fetch_all(&self.reader).await?;
+            rows.iter()
+                .map(|r| {
+                    Ok(Swept {
+                        id: r.try_get("id")?,
+                        state: r.try_get("state")?,
+                    })
+                })
+                .collect()
         })
     }
 
     fn mark_purged<'a>(&'a self, id: &'a str, now: i64) -> BoxFuture<'a, StoreResult<()>> {
         Box::pin(async move {
-            sqlx::query(
-                queries::MARK_PURGED,
-            )
-            .bind(now)
-            .bind(id)
-            .execute(&self.writer)
-            .await?;
+            sqlx::query(queries::MARK_PURGED).bind(now).bind(id).execute(&self.writer).await?;
             Ok(())
         })
     }
