@@ -70,68 +70,13 @@ fn grid(nx: usize, ny: usize, sx: f64, sy: f64, jitter: f64, alt: bool) -> TestM
     TestMesh { positions, faces }
 }
 
-/// Icosphere of radius `r` with `subdiv` midpoint subdivisions, faces CCW seen from outside.
+/// Icosphere of radius `r` with `subdiv` midpoint subdivisions, faces CCW seen from outside
+/// (the library's generator).
 fn icosphere(subdiv: usize, r: f64) -> TestMesh {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut p: Vec<Vec3> = [
-        [-1.0, t, 0.0],
-        [1.0, t, 0.0],
-        [-1.0, -t, 0.0],
-        [1.0, -t, 0.0],
-        [0.0, -1.0, t],
-        [0.0, 1.0, t],
-        [0.0, -1.0, -t],
-        [0.0, 1.0, -t],
-        [t, 0.0, -1.0],
-        [t, 0.0, 1.0],
-        [-t, 0.0, -1.0],
-        [-t, 0.0, 1.0],
-    ]
-    .iter()
-    .map(|v| Vec3::new(v[0], v[1], v[2]).normalize())
-    .collect();
-    let mut faces: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..subdiv {
-        let mut cache = std::collections::HashMap::new();
-        let mut mid = |a: u32, b: u32, p: &mut Vec<Vec3>| -> u32 {
-            *cache.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                p.push(((p[a as usize] + p[b as usize]) * 0.5).normalize());
-                (p.len() - 1) as u32
-            })
-        };
-        let mut nf = Vec::with_capacity(faces.len() * 4);
-        for [a, b, c] in faces {
-            let ab = mid(a, b, &mut p);
-            let bc = mid(b, c, &mut p);
-            let ca = mid(c, a, &mut p);
-            nf.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        faces = nf;
-    }
+    let m = meshmend::mesh::generate::icosphere(r, subdiv);
     TestMesh {
-        positions: p.into_iter().map(|v| v * r).collect(),
-        faces,
+        positions: m.positions,
+        faces: m.faces,
     }
 }
 
