@@ -52,8 +52,9 @@ print("case".ljust(28) + "ours".rjust(8) + "random min/median/max".rjust(24) + "
 for n in names:
     cd = os.path.join(a.set, n)
     meta = json.load(open(os.path.join(cd, "meta.json")))
-    if meta.get("base") != "plane" or not meta.get("period"):
-        continue
+    normal = (meta.get("base_param") or {}).get("normal", [0, 0, 1])
+    if meta.get("base") != "plane" or not meta.get("period") or list(map(float, normal)) != [0.0, 0.0, 1.0]:
+        continue  # heights are read along z: only z-up planes
     ours = os.path.join(a.ours, f"{n}-relief-fast.ply") if a.ours else os.path.join(tmp, f"{n}.ply")
     if not a.ours:
         pf = os.path.join(tmp, f"{n}.json")
