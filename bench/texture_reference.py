@@ -19,7 +19,7 @@ pattern_score_truth); the seam is not meaningful (the copy is not blended at the
 --ours DIR reads DIR/CASE-relief-fast.ply (bench/cases.py's output); without it the release
 CLI fills each case first.
 """
-import argparse, json, os, subprocess, sys, tempfile
+import argparse, atexit, json, os, shutil, subprocess, sys, tempfile
 import numpy as np
 
 here = os.path.dirname(os.path.abspath(__file__))
@@ -36,6 +36,7 @@ ap.add_argument("--exe", default=os.path.join(here, "..", "target", "release", "
 a = ap.parse_args()
 score_py = os.path.join(here, "..", "..", "shared", "eval", "score.py")
 tmp = tempfile.mkdtemp(prefix="texref-")
+atexit.register(shutil.rmtree, tmp, ignore_errors=True)  # the fills and copies are scratch
 
 
 def score(case_dir, mesh):

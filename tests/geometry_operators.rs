@@ -1,5 +1,6 @@
 //! Analytic tests for `meshmend::geometry` (DESIGN §2.5–§2.8): cotan Laplacian, sparse solvers,
-//! mean-value parameterization, tangent frames, geodesic distances. Meshes are generated here.
+//! mean-value parameterization, tangent frames, geodesic distances. Meshes are generated here
+//! (the icosphere by `mesh::generate`).
 
 use std::f64::consts::PI;
 
