@@ -63,10 +63,12 @@ pub enum SolveError {
 /// Checks triplets against `n` and builds the faer matrix (duplicates summed, in input order).
 /// With `lower_only`, entries strictly above the diagonal are dropped.
 ///
-/// A counting sort by column into contiguous (row, value) pairs, then a stable sort of each
-/// column by row: the bi-Laplacian systems arrive as ~30 duplicate-heavy triplets per row, and
-/// faer's generic constructor (an index sort that reads the triplets indirectly) spent more
-/// time here than in the factorization.
+/// A counting sort by column into contiguous (row, value) pairs, then per column a sum of the
+/// duplicates through a row → slot map and a sort of the distinct rows: the bi-Laplacian
+/// systems arrive as ~30 duplicate-heavy triplets per row, and faer's generic constructor (an
+/// index sort that reads the triplets indirectly) spent more time here than in the
+/// factorization; a stable sort of each column's triplets by row still took 8 % of a relief
+/// fill's instructions (callgrind, public voronoi case).
 fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
     let mut col_start = vec![0usize; n + 1];
     for &(row, col, val) in triplets {
@@ -95,17 +97,29 @@ fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) ->
     let mut row_idx = Vec::with_capacity(pairs.len());
     let mut values = Vec::with_capacity(pairs.len());
     col_ptr.push(0usize);
+    // Per column, duplicates are summed in input order through a row → slot map (the same
+    // additions, in the same order, as a stable sort by row followed by a running sum), then
+    // the column's distinct rows are sorted.
+    let mut slot = vec![usize::MAX; n];
+    let mut column: Vec<(usize, f64)> = Vec::new();
     for c in 0..n {
-        let column = &mut pairs[col_start[c]..col_start[c + 1]];
-        column.sort_by_key(|p| p.0);
-        for &(row, val) in column.iter() {
-            if row_idx.len() > col_ptr[c] && row_idx.last() == Some(&row) {
-                *values.last_mut().expect("a row was pushed") += val;
-            } else {
-                row_idx.push(row);
-                values.push(val);
+        column.clear();
+        for &(row, val) in &pairs[col_start[c]..col_start[c + 1]] {
+            match slot[row] {
+                usize::MAX => {
+                    slot[row] = column.len();
+                    column.push((row, val));
+                }
+                at => column[at].1 += val,
             }
         }
+        for &(row, _) in &column {
+            slot[row] = usize::MAX;
+        }
+        // rows are distinct: an unstable sort gives the one order
+        column.sort_unstable_by_key(|p| p.0);
+        row_idx.extend(column.iter().map(|p| p.0));
+        values.extend(column.iter().map(|p| p.1));
         col_ptr.push(row_idx.len());
     }
     let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
@@ -278,6 +292,44 @@ mod tests {
     fn spd_rejects_semidefinite() {
         let e = SpdSolver::new(2, &[(0, 0, 1.0), (1, 0, -1.0), (1, 1, 1.0)]).unwrap_err();
         assert!(matches!(e, SolveError::NotPositiveDefinite { .. } | SolveError::NonFiniteSolution));
+    }
+
+    /// Duplicates are summed in input order, columns come out sorted by row, and with
+    /// `lower_only` the upper triangle is dropped: checked entry by entry against a dense sum of
+    /// the same triplets, given in a scrambled order.
+    #[test]
+    fn build_matrix_sums_duplicates_into_sorted_columns() {
+        let n = 5;
+        let mut triplets = Vec::new();
+        for t in 0..60usize {
+            let (row, col) = ((t * 7 + 3) % n, (t * 3 + 1) % n);
+            triplets.push((row, col, 0.1 * t as f64 - 2.0));
+        }
+        for lower_only in [false, true] {
+            let m = build_matrix(n, &triplets, lower_only).unwrap();
+            let mut dense = vec![vec![0.0f64; n]; n];
+            for &(r, c, v) in &triplets {
+                if !(lower_only && r < c) {
+                    dense[r][c] += v;
+                }
+            }
+            let (ptr, rows, vals) = (m.symbolic().col_ptr(), m.symbolic().row_idx(), m.val());
+            let mut seen = vec![vec![false; n]; n];
+            for c in 0..n {
+                let col_rows = &rows[ptr[c]..ptr[c + 1]];
+                assert!(col_rows.windows(2).all(|w| w[0] < w[1]), "column {c} not sorted: {col_rows:?}");
+                for (i, &r) in col_rows.iter().enumerate() {
+                    assert_eq!(vals[ptr[c] + i], dense[r][c], "entry ({r}, {c})");
+                    seen[r][c] = true;
+                }
+            }
+            for r in 0..n {
+                for c in 0..n {
+                    let expected = triplets.iter().any(|&(a, b, _)| a == r && b == c) && !(lower_only && r < c);
+                    assert_eq!(seen[r][c], expected, "pattern at ({r}, {c})");
+                }
+            }
+        }
     }
 
     #[test]
