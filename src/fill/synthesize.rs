@@ -396,22 +396,27 @@ pub fn synthesize(
     let mut bin_factor = [1.0f32; NB];
     // Ties go to the lower exemplar index, whatever the order of evaluation.
     let better = |a: (f32, usize), b: (f32, usize)| if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) { b } else { a };
-    let best_of = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
+    // The best of a candidate list and its distance ((∞, usize::MAX) for an empty list).
+    let best_of = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> (f32, usize) {
         let mut best = (f32::INFINITY, usize::MAX);
         for &e in cands {
             best = better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e));
         }
-        best.1
+        best
     };
-    // The best of a candidate list by full comparison (`better` is order-independent).
-    let best_exact = |cands: &[usize], q: &Query, bin_factor: &[f32; NB]| -> usize {
+    // The best of a candidate list by full comparison (`better` is order-independent), every
+    // chunk's bound starting from `seed`, a candidate of the list with its distance: a seed
+    // close to the answer lets most candidates stop at their first partial sum. The seed is
+    // one of the candidates and a pruned candidate is provably worse than a found one, so the
+    // answer is that of the unseeded search.
+    let best_exact = |cands: &[usize], q: &Query, bin_factor: &[f32; NB], seed: (f32, usize)| -> usize {
         cands
             .par_iter()
             .fold(
-                || (f32::INFINITY, usize::MAX),
+                || seed,
                 |best, &e| better(best, (distance_within(e, q, bin_factor[ex_bin[e] as usize], best.0), e)),
             )
-            .reduce(|| (f32::INFINITY, usize::MAX), better)
+            .reduce(|| seed, better)
             .1
     };
     let all_exemplars: Vec<usize> = (0..ne).collect();
@@ -447,6 +452,7 @@ pub fn synthesize(
         known: 0,
     };
     let mut cands: Vec<usize> = Vec::new();
+    let mut seeds: Vec<usize> = Vec::new();
     let stride = (ne / GLOBAL_CANDIDATES).max(1);
     // Coherence candidate for v from a neighbour w with source s: s shifted by (v − w).
     let coherent = |v: u32, w: u32, s: u32| -> Option<usize> {
@@ -490,17 +496,10 @@ pub fn synthesize(
                 }
             }
             let exact = search == Search::Exact || (pass == 0 && is_hole_first_ring[oi]);
-            let e = if exact {
-                let pool: &[usize] = if search == Search::Exact || ne <= EXACT_RING_EXEMPLARS {
-                    &all_exemplars
-                } else {
-                    near_exemplars(v, &mut cands);
-                    &cands
-                };
-                evaluations += pool.len() as u64;
-                best_exact(pool, &query, &bin_factor)
-            } else {
-                cands.clear();
+            // k-coherence candidates: the sources of v's known neighbours shifted by the step
+            // from them to v, the sources themselves, and v's own earlier source.
+            let coherence_candidates = |out: &mut Vec<usize>| {
+                out.clear();
                 for u in input.topo.neighbors(v) {
                     let src = if state[u as usize] != ReliefState::Known {
                         continue;
@@ -510,22 +509,41 @@ pub fn synthesize(
                         u
                     };
                     if let Some(c) = coherent(v, u, src) {
-                        cands.push(c);
+                        out.push(c);
                     }
                     if let Some(c) = exemplar_index_of(src) {
-                        cands.push(c);
+                        out.push(c);
                     }
                 }
                 if sources[v as usize] != u32::MAX {
                     if let Some(c) = exemplar_index_of(sources[v as usize]) {
-                        cands.push(c);
+                        out.push(c);
                     }
                 }
+            };
+            let e = if exact {
+                let pool: &[usize] = if search == Search::Exact || ne <= EXACT_RING_EXEMPLARS {
+                    &all_exemplars
+                } else {
+                    near_exemplars(v, &mut cands);
+                    &cands
+                };
+                // the bound's seed: the best coherence candidate that the pool holds (both
+                // pools are sorted)
+                coherence_candidates(&mut seeds);
+                seeds.retain(|e| pool.binary_search(e).is_ok());
+                seeds.sort_unstable();
+                seeds.dedup();
+                evaluations += (seeds.len() + pool.len()) as u64;
+                let seed = best_of(&seeds, &query, &bin_factor);
+                best_exact(pool, &query, &bin_factor, seed)
+            } else {
+                coherence_candidates(&mut cands);
                 cands.extend((0..GLOBAL_CANDIDATES).map(|g| (g * stride + (v as usize % stride)) % ne));
                 cands.sort_unstable();
                 cands.dedup();
                 evaluations += cands.len() as u64;
-                best_of(&cands, &query, &bin_factor)
+                best_of(&cands, &query, &bin_factor).1
             };
             let src = ex_vertex[e];
             if hist_lambda > 0.0 {
