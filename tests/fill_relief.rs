@@ -276,3 +276,80 @@ fn large_hole_fast_search_continues_the_domes() {
     );
     assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
 }
+
+/// Ridges at 35° to x, period 9, height 1: on a saddle, a pattern that crosses both curvature
+/// directions.
+fn oblique_ridges(x: f64, y: f64) -> f64 {
+    let a = 35f64.to_radians();
+    ridges(x * a.cos() + y * a.sin(), 0.0)
+}
+
+/// The saddle `z = SADDLE_A·((x − 40)² − (y − 40)²)` (Gaussian curvature −4·SADDLE_A² at the
+/// hole; slope 0.32 at the lattice's edges): its point and unit normal over (x, y).
+const SADDLE_A: f64 = 0.004;
+fn saddle(x: f64, y: f64) -> (Vec3, Vec3) {
+    let (dx, dy) = (x - 40.0, y - 40.0);
+    let n = Vec3::new(-2.0 * SADDLE_A * dx, 2.0 * SADDLE_A * dy, 1.0).normalize();
+    (Vec3::new(x, y, SADDLE_A * (dx * dx - dy * dy)), n)
+}
+
+/// A point's height along the saddle's normal and the (x, y) of its foot on the saddle (a few
+/// fixed-point steps: the relief is small against the curvature radius).
+fn saddle_height(p: &Vec3) -> (f64, f64, f64) {
+    let (mut x, mut y, mut h) = (p.x, p.y, 0.0);
+    for _ in 0..6 {
+        let (b, n) = saddle(x, y);
+        h = (p - b).dot(&n);
+        let foot = p - n * h;
+        (x, y) = (foot.x, foot.y);
+    }
+    (h, x, y)
+}
+
+/// On a surface of negative curvature, with relief along the surface normal, the fill's relief
+/// (height above the analytic saddle, centred) has the truth's RMS within 25 % and correlates
+/// with it better than the smooth fill's; originals stay bit-identical.
+#[test]
+fn saddle_fill_continues_oblique_ridges() {
+    let mut truth = triangular_lattice(80.0, 80.0, 1.0);
+    for p in &mut truth.positions {
+        let (b, n) = saddle(p.x, p.y);
+        *p = b + n * oblique_ridges(p.x, p.y);
+    }
+    let center = truth.positions.iter().copied().min_by(|a, b| {
+        let d = |p: &Vec3| (p.x - CENTER.0).powi(2) + (p.y - CENTER.1).powi(2);
+        d(a).total_cmp(&d(b))
+    });
+    let input = cut_hole(&truth, center.expect("a lattice point"), HOLE_RADIUS);
+    let stats = |out: &Mesh| {
+        let (mut f, mut t) = (Vec::new(), Vec::new());
+        for p in &out.positions[input.positions.len()..] {
+            let (h, x, y) = saddle_height(p);
+            if ((x - CENTER.0).powi(2) + (y - CENTER.1).powi(2)).sqrt() < HOLE_RADIUS - 2.0 {
+                f.push(h);
+                t.push(oblique_ridges(x, y));
+            }
+        }
+        assert!(f.len() > 100, "core has {} vertices", f.len());
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (mf, mt) = (mean(&f), mean(&t));
+        let (mut sff, mut stt, mut sft) = (0.0, 0.0, 0.0);
+        for (a, b) in f.iter().zip(&t) {
+            sff += (a - mf).powi(2);
+            stt += (b - mt).powi(2);
+            sft += (a - mf) * (b - mt);
+        }
+        let n = f.len() as f64;
+        ((sff / n).sqrt(), (stt / n).sqrt(), sft / (sff.sqrt() * stt.sqrt()).max(1e-300))
+    };
+    let (s_rms, _, s_corr) = stats(&fill(&input, Mode::Smooth, Search::Fast).mesh);
+    let relief = fill(&input, Mode::Relief, Search::Fast);
+    check_closed_and_untouched(&input, &relief.mesh);
+    let (rms, truth_rms, corr) = stats(&relief.mesh);
+    eprintln!("saddle ridges: rms {rms:.3} (truth {truth_rms:.3}, smooth {s_rms:.3}), corr {corr:.3} (smooth {s_corr:.3})");
+    assert!(
+        (rms - truth_rms).abs() <= 0.25 * truth_rms,
+        "relief RMS {rms:.3} vs truth {truth_rms:.3}"
+    );
+    assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
+}
