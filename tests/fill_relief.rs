@@ -66,13 +66,19 @@ fn relief_stats_around(input: &Mesh, out: &Mesh, h: fn(f64, f64) -> f64, center:
         .iter()
         .filter(|p| ((p.x - center.0).powi(2) + (p.y - center.1).powi(2)).sqrt() < radius - 2.0)
         .collect();
-    assert!(core.len() > 100, "core has {} vertices", core.len());
     let f: Vec<f64> = core.iter().map(|p| p.z).collect();
     let t: Vec<f64> = core.iter().map(|p| h(p.x, p.y)).collect();
+    centred_rms_and_correlation(&f, &t)
+}
+
+/// (RMS of the centred fill relief `f`, RMS of the centred truth relief `t`, their
+/// correlation), over a core of more than 100 vertices.
+fn centred_rms_and_correlation(f: &[f64], t: &[f64]) -> (f64, f64, f64) {
+    assert!(f.len() > 100, "core has {} vertices", f.len());
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let (mf, mt) = (mean(&f), mean(&t));
+    let (mf, mt) = (mean(f), mean(t));
     let (mut sff, mut stt, mut sft) = (0.0, 0.0, 0.0);
-    for (a, b) in f.iter().zip(&t) {
+    for (a, b) in f.iter().zip(t) {
         sff += (a - mf).powi(2);
         stt += (b - mt).powi(2);
         sft += (a - mf) * (b - mt);
@@ -330,17 +336,7 @@ fn saddle_fill_continues_oblique_ridges() {
                 t.push(oblique_ridges(x, y));
             }
         }
-        assert!(f.len() > 100, "core has {} vertices", f.len());
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        let (mf, mt) = (mean(&f), mean(&t));
-        let (mut sff, mut stt, mut sft) = (0.0, 0.0, 0.0);
-        for (a, b) in f.iter().zip(&t) {
-            sff += (a - mf).powi(2);
-            stt += (b - mt).powi(2);
-            sft += (a - mf) * (b - mt);
-        }
-        let n = f.len() as f64;
-        ((sff / n).sqrt(), (stt / n).sqrt(), sft / (sff.sqrt() * stt.sqrt()).max(1e-300))
+        centred_rms_and_correlation(&f, &t)
     };
     let (s_rms, _, s_corr) = stats(&fill(&input, Mode::Smooth, Search::Fast).mesh);
     let relief = fill(&input, Mode::Relief, Search::Fast);
