@@ -405,7 +405,8 @@ pub fn synthesize(
         best
     };
     // The best of a candidate list by full comparison (`better` is order-independent), every
-    // chunk's bound starting from `seed`, a candidate of the list with its distance: a seed
+    // chunk's bound starting from `seed`, a candidate of the list with its distance, or
+    // (∞, usize::MAX) when there is none: a seed
     // close to the answer lets most candidates stop at their first partial sum. The seed is
     // one of the candidates and a pruned candidate is provably worse than a found one, so the
     // answer is that of the unseeded search.

@@ -302,7 +302,8 @@ mod tests {
         let n = 5;
         let mut triplets = Vec::new();
         for t in 0..60usize {
-            let (row, col) = ((t * 7 + 3) % n, (t * 3 + 1) % n);
+            // all 25 entries, 2–3 times each, every column's rows arriving out of order
+            let (row, col) = ((3 * t + t / n) % n, (2 * t + 1) % n);
             triplets.push((row, col, 0.1 * t as f64 - 2.0));
         }
         for lower_only in [false, true] {
