@@ -20,7 +20,6 @@ here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 import meshlib  # noqa: E402
 
-dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
 SIZE, RADIUS, AMP = 110.0, 20.0, 1.4
 
 
@@ -59,7 +58,7 @@ def nearest_distance(Q, C):
 def pattern(kind, Q, period):
     pu, pv = Q[:, 0], Q[:, 1]
     if kind == 'hex-domes':
-        d = nearest_distance(Q, hex_centres(period, SIZE))
+        d = nearest_distance(Q, hex_centres(period, np.abs(Q).max()))
         r = 0.4 * period
         return AMP * np.where(d < r, 0.5 * (1 + np.cos(np.pi * d / r)), 0.0)
     if kind == 'ridges-35':
@@ -69,7 +68,7 @@ def pattern(kind, Q, period):
     if kind == 'egg-crate':
         return 0.5 * AMP * (1 + np.sin(2 * np.pi * pu / period) * np.sin(2 * np.pi * pv / period))
     if kind == 'dimples':
-        d = nearest_distance(Q, hex_centres(period, SIZE))
+        d = nearest_distance(Q, hex_centres(period, np.abs(Q).max()))
         r = 0.35 * period
         return -AMP * np.where(d < r, np.sqrt(np.maximum(0.0, 1 - (d / r) ** 2)), 0.0)
     raise ValueError(kind)
@@ -91,43 +90,45 @@ def saddle(Q, a):
     return P, n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
-cases = [
-    ('torus-outer-hex-domes', 'torus', 'hex-domes', 10.0),
-    ('torus-inner-ridges', 'torus-inner', 'ridges-35', 12.0),
-    ('saddle-egg-crate', 'saddle', 'egg-crate', 10.0),
-    ('saddle-dimples', 'saddle', 'dimples', 10.0),
-]
-Q, F0 = lattice(SIZE)
-for name, base, kind, period in cases:
-    if base.startswith('torus'):
-        R, r = 70.0, 30.0
-        phi0 = 0.0 if base == 'torus' else 2.6
-        P, n = torus(Q, R, r, phi0)
-        meta_base = {'base': 'torus', 'base_param': {'center': [0, 0, 0], 'axis': [0, 0, 1], 'major_radius': R,
-                                                     'minor_radius': r, 'phi0': phi0}}
-    else:
-        a = 0.004
-        P, n = saddle(Q, a)
-        meta_base = {'base': 'saddle', 'base_param': {'origin': [0, 0, 0], 'a': a, 'normal': [0, 0, 1]}}
-    V = P + pattern(kind, Q, period)[:, None] * n
-    # the faces wind around n (the lattice's own winding may face the other way on a base)
-    f0 = F0[len(F0) // 2]
-    F = F0 if np.cross(P[f0[1]] - P[f0[0]], P[f0[2]] - P[f0[0]]) @ n[f0[0]] > 0 else F0[:, ::-1].copy()
-    ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
-    d = np.linalg.norm(V - V[ci], axis=1)
-    rm = np.any(d[F] < RADIUS, axis=1)
-    F2 = F[~rm]
-    used = np.zeros(len(V), bool)
-    used[F2.ravel()] = True
-    idx = np.cumsum(used) - 1
-    out = os.path.join(dst, name)
-    os.makedirs(out, exist_ok=True)
-    meshlib.write_ply(f'{out}/truth.ply', V, F)
-    meshlib.write_ply(f'{out}/input.ply', V[used], idx[F2])
-    e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
-    meta = dict(name=name, pattern='near-regular', pattern_kind=kind, period=period, amplitude=AMP,
-                outer_boundary=True, mean_edge=float(e), generator='bench/new_surfaces.py',
-                holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}], **meta_base)
-    json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
-    loops = meshlib.boundary_loops(idx[F2], int(used.sum()))
-    print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', int(rm.sum()))
+if __name__ == '__main__':
+    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    cases = [
+        ('torus-outer-hex-domes', 'torus', 'hex-domes', 10.0),
+        ('torus-inner-ridges', 'torus-inner', 'ridges-35', 12.0),
+        ('saddle-egg-crate', 'saddle', 'egg-crate', 10.0),
+        ('saddle-dimples', 'saddle', 'dimples', 10.0),
+    ]
+    Q, F0 = lattice(SIZE)
+    for name, base, kind, period in cases:
+        if base.startswith('torus'):
+            R, r = 70.0, 30.0
+            phi0 = 0.0 if base == 'torus' else 2.6
+            P, n = torus(Q, R, r, phi0)
+            meta_base = {'base': 'torus', 'base_param': {'center': [0, 0, 0], 'axis': [0, 0, 1], 'major_radius': R,
+                                                         'minor_radius': r, 'phi0': phi0}}
+        else:
+            a = 0.004
+            P, n = saddle(Q, a)
+            meta_base = {'base': 'saddle', 'base_param': {'origin': [0, 0, 0], 'a': a, 'normal': [0, 0, 1]}}
+        V = P + pattern(kind, Q, period)[:, None] * n
+        # the faces wind around n (the lattice's own winding may face the other way on a base)
+        f0 = F0[len(F0) // 2]
+        F = F0 if np.cross(P[f0[1]] - P[f0[0]], P[f0[2]] - P[f0[0]]) @ n[f0[0]] > 0 else F0[:, ::-1].copy()
+        ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
+        d = np.linalg.norm(V - V[ci], axis=1)
+        rm = np.any(d[F] < RADIUS, axis=1)
+        F2 = F[~rm]
+        used = np.zeros(len(V), bool)
+        used[F2.ravel()] = True
+        idx = np.cumsum(used) - 1
+        out = os.path.join(dst, name)
+        os.makedirs(out, exist_ok=True)
+        meshlib.write_ply(f'{out}/truth.ply', V, F)
+        meshlib.write_ply(f'{out}/input.ply', V[used], idx[F2])
+        e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
+        meta = dict(name=name, pattern='near-regular', pattern_kind=kind, period=period, amplitude=AMP,
+                    outer_boundary=True, mean_edge=float(e), generator='bench/new_surfaces.py',
+                    holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}], **meta_base)
+        json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
+        loops = meshlib.boundary_loops(idx[F2], int(used.sum()))
+        print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', int(rm.sum()))

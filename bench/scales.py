@@ -1,0 +1,70 @@
+#!/usr/bin/env python3
+"""Patterns at other scales than the public cases', for a generality check.
+
+    python3 bench/scales.py OUT_DIR      (then: bench/cases.py --set OUT_DIR)
+
+Every public patterned case has a period of 10-12 mean edges, about one signature window.
+These cases keep the shapes and change the period in edges: a plane lattice of unit edge
+(bench/new_surfaces.py's), displaced by a pattern of period 6, 9, 12, 18 or 24, with one disk
+hole of radius 1.7 periods at the centre (at least 12 edges) and a sheet 9 periods wide (at
+least 110 edges). Patterns: hexagonal domes, ridges at 35 degrees, an egg-crate, and smooth
+band-limited noise (random phases, wavelengths 0.7-1.4 periods; seeded). The case format is the
+public one; the scorer reads the plane from base_param.
+"""
+import json, os, sys
+import numpy as np
+
+here = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
+sys.path.insert(0, here)
+import meshlib  # noqa: E402
+from new_surfaces import lattice, pattern  # noqa: E402
+
+AMP = 1.4
+
+
+def band_noise(Q, period, seed):
+    """Sum of 48 plane waves, wavelengths uniform in [0.7, 1.4] periods, random directions and phases."""
+    rng = np.random.default_rng(seed)
+    h = np.zeros(len(Q))
+    for _ in range(48):
+        lam = period * rng.uniform(0.7, 1.4)
+        a = rng.uniform(0, np.pi)
+        k = 2 * np.pi / lam * np.array([np.cos(a), np.sin(a)])
+        h += np.cos(Q @ k + rng.uniform(0, 2 * np.pi))
+    return AMP * h / (2.5 * np.sqrt(48 / 2))
+
+
+if __name__ == '__main__':
+    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    kinds = ['hex-domes', 'ridges-35', 'egg-crate', 'noise']
+    for period in [6.0, 9.0, 12.0, 18.0, 24.0]:
+        size = max(110.0, 9 * period)
+        radius = max(12.0, 1.7 * period)
+        Q, F = lattice(size)
+        for kind in kinds:
+            h = band_noise(Q, period, int(period)) if kind == 'noise' else pattern(kind, Q, period)
+            V = np.column_stack([Q, h])
+            ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
+            d = np.linalg.norm(Q - Q[ci], axis=1)
+            rm = np.any(d[F] < radius, axis=1)
+            F2 = F[~rm]
+            used = np.zeros(len(V), bool)
+            used[F2.ravel()] = True
+            idx = np.cumsum(used) - 1
+            name = f'{kind}-p{int(period)}'
+            out = os.path.join(dst, name)
+            os.makedirs(out, exist_ok=True)
+            meshlib.write_ply(f'{out}/truth.ply', V, F)
+            meshlib.write_ply(f'{out}/input.ply', V[used], idx[F2])
+            e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
+            meta = dict(name=name, base='plane',
+                        base_param={'origin': [0, 0, 0], 'normal': [0, 0, 1], 'u_axis': [1, 0, 0],
+                                    'v_axis': [0, 1, 0], 'size': [size, size], 'pattern_coords': 'pu = x, pv = y'},
+                        pattern='stochastic' if kind == 'noise' else 'near-regular', pattern_kind=kind,
+                        period=period, amplitude=AMP, outer_boundary=True, mean_edge=float(e),
+                        generator='bench/scales.py',
+                        holes=[{'center': V[ci].tolist(), 'radius': radius, 'shape': 'disk'}])
+            json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
+            loops = meshlib.boundary_loops(idx[F2], int(used.sum()))
+            print(name, 'vertices', len(V), 'loops', [len(l) for l in loops])
