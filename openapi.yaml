@@ -779,6 +779,9 @@ components:
         exemplars:
           type: [integer, 'null']
           description: Exemplar vertices with a complete signature window (relief mode).
+        sample_spacing:
+          type: [number, 'null']
+          description: Signature sample spacing used, in mean edge lengths (relief mode) - 1, or more where the surroundings' relief has a period longer than one window.
         relief:
           type: boolean
           description: Whether the hole received synthesized relief (false in smooth mode, or when relief was impossible for this hole; its warnings say why).
@@ -922,6 +925,12 @@ components:
               minimum: 0
               maximum: 10
               default: 0.75
+            spacing:
+              type: [number, 'null']
+              description: Distance between a signature window's samples, in mean edge lengths of the surroundings. `null` (default) - 1, or more where the surroundings' relief has a clear period longer than one window (the coarse smoothing, the exemplar ring's minimum radius and the copy's ramp follow the window's extent); the hole report's `sample_spacing` says what was used.
+              minimum: 0.25
+              maximum: 8
+              default: null
         search:
           type: string
           enum: [fast, exact]
@@ -991,7 +1000,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
+          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75, spacing: null}
           search: fast
           order: spiral
           output: {format: null, binary: true}
@@ -1043,7 +1052,7 @@ components:
           holes: auto
           offset_radius: null
           smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
-          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75}
+          signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75, spacing: null}
           search: fast
           order: spiral
           output: {format: null, binary: true}

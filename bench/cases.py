@@ -30,7 +30,7 @@ if a.cases:
 os.makedirs(a.out, exist_ok=True)
 keys = ["pattern_score", "pattern_score_truth", "detail_ratio_hp", "drift_rms", "drift_ratio", "seam_deg",
         "seam_deg_truth", "dist_rms", "tri_min_angle_p5", "self_intersections"]
-print("case".ljust(22) + " ".join(k[:12].rjust(12) for k in ["fill_s", "gates"] + keys))
+print("case".ljust(22) + " ".join(k[:12].rjust(12) for k in ["fill_s", "gates"] + keys) + "  spacing")
 for n in names:
     meta = json.load(open(os.path.join(cases_dir, n, "meta.json")))
     params = {"mode": a.mode, "search": a.search, "holes": {"near": [h["center"] for h in meta["holes"]]}}
@@ -38,12 +38,14 @@ for n in names:
     pf = os.path.join(a.out, f"{n}-{a.mode}-params.json")
     json.dump(params, open(pf, "w"))
     out = os.path.join(a.out, f"{n}-{a.mode}-{a.search}.ply")
-    r = subprocess.run([exe, "fill", os.path.join(cases_dir, n, "input.ply"), "-o", out, "--params", pf, "-q"],
+    r = subprocess.run([exe, "fill", os.path.join(cases_dir, n, "input.ply"), "-o", out, "--params", pf, "-q", "--report"],
                        capture_output=True, text=True)
     if r.returncode != 0:
         print(n.ljust(22), "FAILED", r.stderr.strip()[-300:])
         continue
     fill_s = next((json.loads(l[10:])["fill_s"] for l in r.stdout.splitlines() if l.startswith("PEER_INFO")), None)
+    report = json.loads("\n".join(l for l in r.stdout.splitlines() if not l.startswith("PEER_INFO")))
+    spacing = [h.get("sample_spacing") for h in report["holes"]]
     cmd = [a.python, os.path.join(root, "..", "shared", "eval", "score.py"), os.path.join(cases_dir, n), out]
     if not a.selfint:
         cmd.append("--no-selfint")
@@ -57,6 +59,8 @@ for n in names:
              and d.get("faces_lost", 0) == 0)
     def f(v):
         return f"{v:12.3f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v).rjust(12)
-    print(n.ljust(22) + f(fill_s) + ("ok" if gates else "FAIL").rjust(13) + "".join(f(d.get(k)) for k in keys), flush=True)
+    print(n.ljust(22) + f(fill_s) + ("ok" if gates else "FAIL").rjust(13) + "".join(f(d.get(k)) for k in keys)
+          + "  " + ",".join("-" if x is None else f"{x:.2f}" for x in spacing), flush=True)
     d["fill_s"] = fill_s
+    d["sample_spacing"] = spacing
     json.dump(d, open(out + ".score.json", "w"), indent=1)

@@ -8,6 +8,7 @@ pub mod params;
 pub mod reconstruct;
 pub mod refine;
 pub mod relief_fill;
+pub mod scale;
 pub mod seam;
 pub mod select;
 pub mod smooth_fill;
@@ -121,6 +122,9 @@ pub struct HoleReport {
     pub exemplar_area_ratio: Option<f64>,
     /// Exemplar vertices with a complete signature window (relief mode).
     pub exemplars: Option<usize>,
+    /// Signature sample spacing in mean edge lengths (relief mode): 1, or more where the
+    /// surroundings' relief has a period longer than one window ([`scale`]).
+    pub sample_spacing: Option<f64>,
     /// Whether the hole received synthesized relief (false in smooth mode, or when relief
     /// synthesis was impossible for this hole: see its warnings).
     pub relief: bool,
@@ -355,6 +359,7 @@ fn fill(
             offset_radius: info.as_ref().map(|i| i.offset_radius),
             exemplar_area_ratio: info.as_ref().map(|i| i.area_ratio),
             exemplars: info.as_ref().map(|i| i.exemplars),
+            sample_spacing: info.as_ref().map(|i| i.sample_spacing),
             relief: info.is_some(),
             rim: info.as_ref().and_then(|i| i.rim.clone()),
             vertices_added: patch.new_positions.len(),

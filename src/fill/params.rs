@@ -140,6 +140,11 @@ pub struct Signature {
     /// flat fill on a random-domes hole; on 15 scan holes the fills' shape stays where it was
     /// (mean drift_rms 0.447 → 0.454, smooth fills 0.491). README, Decisions.
     pub histogram: f64,
+    /// Distance between a window's samples, in mean edge lengths of the surroundings, in
+    /// [0.25, 8]. `None` (default): 1, or more where the surroundings' relief has a clear
+    /// period longer than one window ([`super::scale`]); the coarse smoothing, the offset
+    /// radius and the copy's ramp follow the window's extent.
+    pub spacing: Option<f64>,
 }
 
 impl Default for Signature {
@@ -150,6 +155,7 @@ impl Default for Signature {
             metric: Metric::Mixed,
             weight: 0.5,
             histogram: 0.75,
+            spacing: None,
         }
     }
 }
@@ -344,6 +350,11 @@ impl FillParams {
         }
         if !(0.0..=10.0).contains(&g.histogram) {
             return bad("signature.histogram", format!("must be in [0, 10], got {}", g.histogram));
+        }
+        if let Some(sp) = g.spacing {
+            if !(0.25..=8.0).contains(&sp) {
+                return bad("signature.spacing", format!("must be in [0.25, 8] mean edges, got {sp}"));
+            }
         }
         match &self.holes {
             HoleSelection::Near(near) => {

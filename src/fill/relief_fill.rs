@@ -13,6 +13,7 @@ use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::offset::{Domain, offset_domain};
 use super::params::{FillParams, LoopRelief};
 use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
+use super::scale::estimate_spacing;
 use super::seam::{SeamDomain, reference_dihedral, repair_seam_kinks, rim_percentile, sharpen_rim};
 use super::smooth_fill::HolePatch;
 use super::synthesize::{ReliefState, SynthesisError, SynthesisInput, synthesize};
@@ -35,6 +36,8 @@ pub struct ReliefInfo {
     pub offset_radius: f64,
     pub area_ratio: f64,
     pub exemplars: usize,
+    /// Signature sample spacing used, in mean edges (fill/scale.rs).
+    pub sample_spacing: f64,
     pub domain_vertices: usize,
     pub rim: Option<RimReport>,
 }
@@ -88,37 +91,59 @@ pub fn relief_fill(
             .sum::<f64>()
             / n as f64
     };
-    let min_radius = 2.0 * (params.signature.size - 1) as f64 * loop_unit;
-    let (dom, warns) = offset_domain(
-        mesh,
-        topo,
-        loop_vertices,
-        &patch.new_positions,
-        &patch.faces,
-        fill_area,
-        params.offset_radius,
-        min_radius,
-    )
-    .map_err(|e| e.to_string())?;
-    patch.warnings.extend(warns);
+    // The offset region and S for a given sample spacing (in mean edges): the band must hold
+    // whole windows between the hole and the rim, and S's low-pass follows the window.
+    let region = |spacing: f64| -> Result<(Domain, Vec<String>, f64), String> {
+        let min_radius = 2.0 * (params.signature.size - 1) as f64 * loop_unit * spacing;
+        let (dom, warns) = offset_domain(
+            mesh,
+            topo,
+            loop_vertices,
+            &patch.new_positions,
+            &patch.faces,
+            fill_area,
+            params.offset_radius,
+            min_radius,
+        )
+        .map_err(|e| e.to_string())?;
+        let edge = Mesh::new(dom.positions[..dom.n_region].to_vec(), dom.faces[..dom.n_region_faces].to_vec()).mean_edge_length();
+        Ok((dom, warns, edge))
+    };
+    let coarse = |dom: &Domain, edge: f64, spacing: f64| {
+        let window = (params.signature.size - 1) as f64 * edge * spacing;
+        coarse_surface(dom, &params.smoothing, window).map_err(|e| e.to_string())
+    };
+    let mut spacing = params.signature.spacing.unwrap_or(1.0);
+    let (mut dom, mut warns, mut edge) = region(spacing)?;
     times.push(StageTime {
         stage: Stage::Offset.name(),
         seconds: t.elapsed().as_secs_f64(),
     });
-    let nr = dom.n_region;
-    let nd = dom.positions.len();
-    let unit = {
-        let m = Mesh::new(dom.positions[..nr].to_vec(), dom.faces[..dom.n_region_faces].to_vec());
-        m.mean_edge_length()
-    };
-    let window = (params.signature.size - 1) as f64 * unit;
-
+    // Automatic spacing (fill/scale.rs): read the surroundings' relief against S at the
+    // default window; a clear period longer than the window spreads the samples, and the
+    // region and S are built again at that scale (timed with the smoothing).
     let t = begin(Stage::Smooth)?;
-    let s = coarse_surface(&dom, &params.smoothing, window).map_err(|e| e.to_string())?;
+    let mut s = coarse(&dom, edge, spacing)?;
+    if params.signature.spacing.is_none() {
+        let nr = dom.n_region;
+        let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
+        let normals = vertex_normals(&s[..nr], &region_topo);
+        let estimate = estimate_spacing(&dom.positions[..nr], &s[..nr], &normals, edge);
+        if estimate.spacing > 1.0 {
+            spacing = estimate.spacing;
+            (dom, warns, edge) = region(spacing)?;
+            s = coarse(&dom, edge, spacing)?;
+        }
+    }
+    patch.warnings.extend(warns);
     times.push(StageTime {
         stage: Stage::Smooth.name(),
         seconds: t.elapsed().as_secs_f64(),
     });
+    let nr = dom.n_region;
+    let nd = dom.positions.len();
+    let unit = edge * spacing;
+    let window = (params.signature.size - 1) as f64 * unit;
 
     let t = begin(Stage::Laplacian)?;
     let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
@@ -343,7 +368,8 @@ pub fn relief_fill(
             topo: &dom.topology,
             n_region: nr,
             ring: &ring,
-            ramp_rings: params.signature.size - 1,
+            // One window's extent, in rings.
+            ramp_rings: ((params.signature.size - 1) as f64 * spacing).round() as usize,
         };
         if params.copy_heights {
             withheld = copy_source_heights(&frame, &mut x, &synth.sources).1;
@@ -409,6 +435,7 @@ pub fn relief_fill(
             offset_radius: dom.radius,
             area_ratio: dom.area_ratio,
             exemplars: synth.exemplars,
+            sample_spacing: spacing,
             domain_vertices: nd,
             rim,
         },

@@ -3,6 +3,8 @@
 //! Plain functions over plain data (`positions: &[Vec3]` plus a [`crate::mesh::topology::Topology`],
 //! typically of a local sub-mesh the caller built):
 //!
+//! - [`autocorrelation`]: radial autocorrelation of a field on surface points (the pattern
+//!   scale, §2.7);
 //! - [`laplacian`]: cotangent weights, vertex areas, Laplacian coordinates, the Dirichlet system
 //!   of the inverse Laplacian (DESIGN §2.5, §2.8);
 //! - [`sparse`]: sparse Cholesky / LU wrappers over faer;
@@ -10,6 +12,7 @@
 //! - [`geodesic`]: multi-source Dijkstra (§2.2);
 //! - [`parameterize`]: mean-value map of a disk onto the unit square (§2.6).
 
+pub mod autocorrelation;
 pub mod frames;
 pub mod geodesic;
 pub mod laplacian;

@@ -1,0 +1,156 @@
+//! The scale of the signature windows (DESIGN §2.3, §2.7; README, Decisions "Pattern scale").
+//!
+//! A window of n samples spaced one mean edge apart fits a pattern whose period is about n
+//! edges, as on every public case (10–12 edges). A finer mesh of the same pattern, or a coarser
+//! pattern on the same mesh, leaves part of the relief in the coarse surface S (its low-pass is
+//! tied to the window) and windows that see half a feature. So the relief of the surroundings
+//! (O − S along S's normal, with S at the default window) is read for a period: its radial
+//! autocorrelation falls through zero at a lag that grows with the period, and a pattern shows
+//! a deep negative lobe after it where a scan's broadband relief or a smooth shape does not.
+//! When both say "a period longer than the window", the samples are spread to match it.
+
+use crate::geometry::autocorrelation::radial_autocorrelation;
+use crate::mesh::Vec3;
+
+/// Autocorrelation bins, in mean edges.
+const BIN_EDGES: f64 = 0.5;
+/// Lags read, in mean edges (the zero lag of a 24-edge period is about 7).
+const MAX_LAG_EDGES: f64 = 24.0;
+/// About this many sample points (every k-th region vertex).
+const SAMPLES: usize = 800;
+/// The lobe is looked for up to this many times the zero lag (a cosine's radial mean, J0,
+/// has its minimum at 1.6 times its first zero).
+const LOBE_REACH: f64 = 3.0;
+/// The zero-crossing lag, in mean edges, up to which the default spacing stays. On the public
+/// cases (periods of 10–12 edges) the lag is 1.2–4.4; on cases with periods of 18 and 24 edges
+/// (`bench/scales.py`) 5.0–7.2.
+pub const KNEE_EDGES: f64 = 4.5;
+/// Spacing gained per edge of lag beyond the knee: a 24-edge period (lag ≈ 7) gets about 2.
+pub const SLOPE_PER_EDGE: f64 = 0.4;
+/// The autocorrelation's minimum after the zero crossing (up to [`LOBE_REACH`] times its lag) must be
+/// at most this for a pattern to be trusted. Patterns of the public cases and
+/// `bench/scales.py`: −0.24 to −0.9; scan holes (the public scans and `cut_holes.py --scans`):
+/// −0.06 to −0.17.
+pub const LOBE_MAX: f64 = -0.25;
+/// The largest automatic spacing, in mean edges.
+pub const MAX_SPACING: f64 = 3.0;
+
+/// What the surroundings' relief says about the window's scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScaleEstimate {
+    /// First lag, in mean edges, where the relief's autocorrelation falls through zero.
+    pub zero_lag: Option<f64>,
+    /// The autocorrelation's minimum between that lag and [`LOBE_REACH`] times it.
+    pub lobe: Option<f64>,
+    /// Signature sample spacing in mean edges (1 = the default).
+    pub spacing: f64,
+}
+
+/// Reads the spacing from the region's relief: `o` the input positions of the region, `s` the
+/// coarse surface there (at the default window), `normals` S's vertex normals, `unit` the
+/// region's mean edge length.
+pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> ScaleEstimate {
+    let none = ScaleEstimate {
+        zero_lag: None,
+        lobe: None,
+        spacing: 1.0,
+    };
+    let n = o.len().min(s.len()).min(normals.len());
+    if n < 2 || !(unit > 0.0) {
+        return none;
+    }
+    let heights: Vec<f64> = (0..n).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
+    let bins = (MAX_LAG_EDGES / BIN_EDGES) as usize;
+    let Some(c) = radial_autocorrelation(&o[..n], &heights, n.div_ceil(SAMPLES), BIN_EDGES * unit, bins) else {
+        return none;
+    };
+    let lag = |b: usize| (b as f64 + 0.5) * BIN_EDGES;
+    // The first bin below zero, and the crossing interpolated from the last reached bin
+    // before it.
+    let mut prev: Option<(usize, f64)> = None;
+    let mut crossing = None;
+    for (b, cb) in c.iter().enumerate() {
+        let Some(x) = *cb else { continue };
+        if x < 0.0 {
+            crossing = prev.map(|(pb, px)| (b, lag(pb) + (lag(b) - lag(pb)) * px / (px - x)));
+            break;
+        }
+        prev = Some((b, x));
+    }
+    let Some((k, zero_lag)) = crossing else {
+        return none;
+    };
+    let end = ((LOBE_REACH * zero_lag / BIN_EDGES) as usize).min(bins);
+    let lobe = c[k..end.max(k + 1)].iter().flatten().copied().fold(f64::INFINITY, f64::min);
+    let lobe = lobe.is_finite().then_some(lobe);
+    let spacing = if lobe.is_some_and(|l| l <= LOBE_MAX) {
+        (1.0 + SLOPE_PER_EDGE * (zero_lag - KNEE_EDGES).max(0.0)).min(MAX_SPACING)
+    } else {
+        1.0
+    };
+    ScaleEstimate {
+        zero_lag: Some(zero_lag),
+        lobe,
+        spacing,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit-spaced grid over a plane with relief `h(x, y)`; S is the flat plane.
+    fn plane(h: impl Fn(f64, f64) -> f64) -> (Vec<Vec3>, Vec<Vec3>, Vec<Vec3>) {
+        let mut o = Vec::new();
+        for j in 0..120 {
+            for i in 0..120 {
+                let (x, y) = (i as f64, j as f64);
+                o.push(Vec3::new(x, y, h(x, y)));
+            }
+        }
+        let s = o.iter().map(|p| Vec3::new(p.x, p.y, 0.0)).collect();
+        let n = vec![Vec3::z(); o.len()];
+        (o, s, n)
+    }
+
+    fn egg_crate(period: f64) -> impl Fn(f64, f64) -> f64 {
+        move |x, y| {
+            let k = 2.0 * std::f64::consts::PI / period;
+            (k * x).sin() * (k * y).sin()
+        }
+    }
+
+    #[test]
+    fn a_pattern_of_one_window_keeps_the_default_spacing() {
+        let (o, s, n) = plane(egg_crate(12.0));
+        let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert_eq!(e.spacing, 1.0, "{e:?}");
+        assert!(e.lobe.unwrap() <= LOBE_MAX, "{e:?}");
+    }
+
+    #[test]
+    fn a_coarser_pattern_spreads_the_samples_with_its_period() {
+        let (o, s, n) = plane(egg_crate(24.0));
+        let e24 = estimate_spacing(&o, &s, &n, 1.0);
+        let (o, s, n) = plane(egg_crate(32.0));
+        let e32 = estimate_spacing(&o, &s, &n, 1.0);
+        assert!(e24.spacing > 1.4, "{e24:?}");
+        assert!(e32.spacing > e24.spacing, "{e24:?} {e32:?}");
+        // The lag is read in mean edges: a 12-unit period on a mesh of half-unit edges reads
+        // as the 24-edge period.
+        let (o, s, n) = plane(egg_crate(12.0));
+        let e_fine = estimate_spacing(&o, &s, &n, 0.5);
+        assert!((e_fine.spacing - e24.spacing).abs() < 0.2, "{e_fine:?} {e24:?}");
+    }
+
+    #[test]
+    fn relief_without_a_period_keeps_the_default_spacing() {
+        // A broad bump: correlated over long lags, no negative lobe worth the name.
+        let (o, s, n) = plane(|x, y| (-((x - 60.0).powi(2) + (y - 60.0).powi(2)) / 800.0).exp());
+        let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert_eq!(e.spacing, 1.0, "{e:?}");
+        // A flat region has no relief at all.
+        let (o, s, n) = plane(|_, _| 0.0);
+        assert_eq!(estimate_spacing(&o, &s, &n, 1.0).spacing, 1.0);
+    }
+}
