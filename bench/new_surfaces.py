@@ -74,6 +74,15 @@ def pattern(kind, Q, period):
     raise ValueError(kind)
 
 
+def cut_disk(V, F, d, radius):
+    """The input of a case: faces touching the disk d < radius removed, unused vertices dropped
+    (input vertices keep the truth's order). Returns (vertices, faces)."""
+    F2 = F[~np.any(d[F] < radius, axis=1)]
+    used = np.zeros(len(V), bool)
+    used[F2.ravel()] = True
+    return V[used], (np.cumsum(used) - 1)[F2]
+
+
 def torus(Q, R, r, phi0):
     """Pattern coordinates (pu, pv) = ((R + r cos phi0) theta, r (phi - phi0)) to points, normals."""
     th = Q[:, 0] / (R + r * np.cos(phi0))
@@ -116,19 +125,15 @@ if __name__ == '__main__':
         F = F0 if np.cross(P[f0[1]] - P[f0[0]], P[f0[2]] - P[f0[0]]) @ n[f0[0]] > 0 else F0[:, ::-1].copy()
         ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
         d = np.linalg.norm(V - V[ci], axis=1)
-        rm = np.any(d[F] < RADIUS, axis=1)
-        F2 = F[~rm]
-        used = np.zeros(len(V), bool)
-        used[F2.ravel()] = True
-        idx = np.cumsum(used) - 1
+        VI, FI = cut_disk(V, F, d, RADIUS)
         out = os.path.join(dst, name)
         os.makedirs(out, exist_ok=True)
         meshlib.write_ply(f'{out}/truth.ply', V, F)
-        meshlib.write_ply(f'{out}/input.ply', V[used], idx[F2])
+        meshlib.write_ply(f'{out}/input.ply', VI, FI)
         e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
         meta = dict(name=name, pattern='near-regular', pattern_kind=kind, period=period, amplitude=AMP,
                     outer_boundary=True, mean_edge=float(e), generator='bench/new_surfaces.py',
                     holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}], **meta_base)
         json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
-        loops = meshlib.boundary_loops(idx[F2], int(used.sum()))
-        print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', int(rm.sum()))
+        loops = meshlib.boundary_loops(FI, len(VI))
+        print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', len(F) - len(FI))

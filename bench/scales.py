@@ -18,7 +18,7 @@ here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 sys.path.insert(0, here)
 import meshlib  # noqa: E402
-from new_surfaces import lattice, pattern  # noqa: E402
+from new_surfaces import cut_disk, lattice, pattern  # noqa: E402
 
 AMP = 1.4
 
@@ -47,16 +47,12 @@ if __name__ == '__main__':
             V = np.column_stack([Q, h])
             ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
             d = np.linalg.norm(Q - Q[ci], axis=1)
-            rm = np.any(d[F] < radius, axis=1)
-            F2 = F[~rm]
-            used = np.zeros(len(V), bool)
-            used[F2.ravel()] = True
-            idx = np.cumsum(used) - 1
+            VI, FI = cut_disk(V, F, d, radius)
             name = f'{kind}-p{int(period)}'
             out = os.path.join(dst, name)
             os.makedirs(out, exist_ok=True)
             meshlib.write_ply(f'{out}/truth.ply', V, F)
-            meshlib.write_ply(f'{out}/input.ply', V[used], idx[F2])
+            meshlib.write_ply(f'{out}/input.ply', VI, FI)
             e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
             meta = dict(name=name, base='plane',
                         base_param={'origin': [0, 0, 0], 'normal': [0, 0, 1], 'u_axis': [1, 0, 0],
@@ -66,5 +62,5 @@ if __name__ == '__main__':
                         generator='bench/scales.py',
                         holes=[{'center': V[ci].tolist(), 'radius': radius, 'shape': 'disk'}])
             json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
-            loops = meshlib.boundary_loops(idx[F2], int(used.sum()))
+            loops = meshlib.boundary_loops(FI, len(VI))
             print(name, 'vertices', len(V), 'loops', [len(l) for l in loops])
