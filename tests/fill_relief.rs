@@ -349,3 +349,44 @@ fn saddle_fill_continues_oblique_ridges() {
     );
     assert!(corr > s_corr, "correlation {corr:.3} not above the smooth fill's {s_corr:.3}");
 }
+
+/// Ridges at 35° to x with a period of 24 edges, twice the default window: the fill reads the
+/// period from the surroundings and spreads its signature samples (fill/scale.rs), and its
+/// relief follows the truth more closely than with the samples one edge apart.
+#[test]
+fn a_pattern_coarser_than_the_window_widens_it() {
+    let ridges_24: fn(f64, f64) -> f64 = |x, y| {
+        let a = 35f64.to_radians();
+        0.5 * (1.0 + (2.0 * std::f64::consts::PI * (x * a.cos() + y * a.sin()) / 24.0).cos())
+    };
+    let (center, radius) = ((70.3, 69.6), 30.0);
+    let mut truth = triangular_lattice(140.0, 140.0, 1.0);
+    for p in &mut truth.positions {
+        p.z = ridges_24(p.x, p.y);
+    }
+    let input = cut_hole(&truth, Vec3::new(center.0, center.1, 0.0), radius);
+    let stats = |out: &Mesh| relief_stats_around(&input, out, ridges_24, center, radius);
+    let auto = fill(&input, Mode::Relief, Search::Fast);
+    check_closed_and_untouched(&input, &auto.mesh);
+    let spacing = auto.report.holes[0].sample_spacing.expect("relief ran");
+    let one_edge = fill_with(
+        &input,
+        &FillParams {
+            signature: meshmend::fill::params::Signature {
+                spacing: Some(1.0),
+                ..Default::default()
+            },
+            ..FillParams::default()
+        },
+    );
+    assert_eq!(one_edge.report.holes[0].sample_spacing, Some(1.0));
+    let (rms, truth_rms, corr) = stats(&auto.mesh);
+    let (_, _, corr_one) = stats(&one_edge.mesh);
+    eprintln!("period 24: spacing {spacing:.2}, rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (spacing 1: {corr_one:.3})");
+    assert!(spacing > 1.3, "spacing {spacing:.2} for a 24-edge period");
+    assert!(
+        (rms - truth_rms).abs() <= 0.25 * truth_rms,
+        "relief RMS {rms:.3} vs truth {truth_rms:.3}"
+    );
+    assert!(corr > corr_one, "correlation {corr:.3} not above spacing 1's {corr_one:.3}");
+}

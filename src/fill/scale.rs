@@ -16,6 +16,8 @@ use crate::mesh::Vec3;
 const BIN_EDGES: f64 = 0.5;
 /// Lags read, in mean edges (the zero lag of a 24-edge period is about 7).
 const MAX_LAG_EDGES: f64 = 24.0;
+/// How far below zero the correlation must fall for a crossing to count.
+const CROSSING_EPS: f64 = 0.02;
 /// About this many sample points (every k-th region vertex).
 const SAMPLES: usize = 800;
 /// The lobe is looked for up to this many times the zero lag (a cosine's radial mean, J0,
@@ -65,17 +67,24 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
         return none;
     };
     let lag = |b: usize| (b as f64 + 0.5) * BIN_EDGES;
-    // The first bin below zero, and the crossing interpolated from the last reached bin
-    // before it.
-    let mut prev: Option<(usize, f64)> = None;
+    // The first bin below zero, and the crossing interpolated from the last bin at or above
+    // zero before it. A bin that only grazes zero (above −CROSSING_EPS, as exact zeros of a
+    // grid-aligned pattern do in rounding) and is followed by positive ones is no crossing.
+    let mut last_nonneg: Option<(usize, f64)> = None;
+    let mut first_neg: Option<(usize, f64)> = None;
     let mut crossing = None;
     for (b, cb) in c.iter().enumerate() {
         let Some(x) = *cb else { continue };
-        if x < 0.0 {
-            crossing = prev.map(|(pb, px)| (b, lag(pb) + (lag(b) - lag(pb)) * px / (px - x)));
+        if x >= 0.0 {
+            last_nonneg = Some((b, x));
+            first_neg = None;
+            continue;
+        }
+        let (nb, nx) = *first_neg.get_or_insert((b, x));
+        if x < -CROSSING_EPS {
+            crossing = last_nonneg.map(|(pb, px)| (b, lag(pb) + (lag(nb) - lag(pb)) * px / (px - nx)));
             break;
         }
-        prev = Some((b, x));
     }
     let Some((k, zero_lag)) = crossing else {
         return none;
@@ -113,10 +122,13 @@ mod tests {
         (o, s, n)
     }
 
+    /// An egg-crate turned 20° off the grid (aligned with it, its zeros fall exactly on
+    /// lattice points).
     fn egg_crate(period: f64) -> impl Fn(f64, f64) -> f64 {
         move |x, y| {
             let k = 2.0 * std::f64::consts::PI / period;
-            (k * x).sin() * (k * y).sin()
+            let (c, s) = (20f64.to_radians().cos(), 20f64.to_radians().sin());
+            (k * (c * x + s * y)).sin() * (k * (c * y - s * x)).sin()
         }
     }
 

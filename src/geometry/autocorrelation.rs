@@ -1,6 +1,7 @@
 //! Radial autocorrelation of a scalar field sampled on surface points: how alike the values at
 //! two points are as a function of the distance between them. A periodic relief shows as a
-//! correlation that falls through zero at about a quarter period and swings negative after it;
+//! correlation that falls through zero at a lag proportional to the period (0.38 periods for
+//! a plane wave, whose radial mean is J0) and swings negative after it;
 //! a shape or a scan's broadband relief decays with no deep negative lobe.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -79,14 +80,14 @@ mod tests {
     }
 
     #[test]
-    fn a_cosine_decorrelates_at_a_quarter_period_and_swings_negative_at_half() {
+    fn a_cosine_decorrelates_and_swings_negative_where_j0_does() {
         let (p, h) = waves(16.0);
         let c = radial_autocorrelation(&p, &h, 7, 0.5, 40).unwrap();
         let at = |lag: f64| c[(lag / 0.5) as usize].unwrap();
         assert!(at(0.0) > 0.95, "zero lag {}", at(0.0));
         // In 2-D the radial mean of cos(2π r cosθ / P) is J0(2π r / P): its first zero is at
         // 0.38 P (6.1 here), its first minimum (−0.40) at 0.61 P (9.75).
-        let first_negative = (0..40).find(|&b| c[b].unwrap() < 0.0).unwrap() as f64 * 0.5;
+        let first_negative = (0..40).find(|&b| c[b].is_some_and(|x| x < 0.0)).unwrap() as f64 * 0.5;
         assert!((5.0..=7.0).contains(&first_negative), "first negative bin at {first_negative}");
         assert!(at(9.75) < -0.3, "lobe {}", at(9.75));
     }
