@@ -124,15 +124,17 @@ pub fn relief_fill(
     // region and S are built again at that scale (timed with the smoothing).
     let t = begin(Stage::Smooth)?;
     let mut s = coarse(&dom, edge, spacing)?;
+    let topology_of = |dom: &Domain| Topology::build(dom.n_region, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string());
+    let mut region_topo = topology_of(&dom)?;
     if params.signature.spacing.is_none() {
         let nr = dom.n_region;
-        let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
         let normals = vertex_normals(&s[..nr], &region_topo);
         let estimate = estimate_spacing(&dom.positions[..nr], &s[..nr], &normals, edge);
         if estimate.spacing > 1.0 {
             spacing = estimate.spacing;
             (dom, warns, edge) = region(spacing)?;
             s = coarse(&dom, edge, spacing)?;
+            region_topo = topology_of(&dom)?;
         }
     }
     patch.warnings.extend(warns);
@@ -146,7 +148,6 @@ pub fn relief_fill(
     let window = (params.signature.size - 1) as f64 * unit;
 
     let t = begin(Stage::Laplacian)?;
-    let region_topo = Topology::build(nr, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string())?;
     let (delta_o, g1) = laplacian_coordinates_guarded(&dom.positions[..nr], &region_topo);
     let (delta_s, g2) = laplacian_coordinates_guarded(&s, &dom.topology);
     if g1 + g2 > 0 {

@@ -24,15 +24,20 @@ const SAMPLES: usize = 800;
 /// has its minimum at 1.6 times its first zero).
 const LOBE_REACH: f64 = 3.0;
 /// The zero-crossing lag, in mean edges, up to which the default spacing stays. On the public
-/// cases (periods of 10–12 edges) the lag is 1.2–4.4; on cases with periods of 18 and 24 edges
-/// (`bench/scales.py`) 5.0–7.2.
-pub const KNEE_EDGES: f64 = 4.5;
-/// Spacing gained per edge of lag beyond the knee: a 24-edge period (lag ≈ 7) gets about 2.
-pub const SLOPE_PER_EDGE: f64 = 0.4;
-/// The autocorrelation's minimum after the zero crossing (up to [`LOBE_REACH`] times its lag) must be
-/// at most this for a pattern to be trusted. Patterns of the public cases and
-/// `bench/scales.py`: −0.24 to −0.9; scan holes (the public scans and `cut_holes.py --scans`):
-/// −0.06 to −0.17.
+/// cases and the holes cut from their truths (periods of 10–12 edges) the lag is 1.2–4.5; on
+/// `bench/scales.py`'s periods of 18 and 24 edges 5.0–7.2.
+pub const KNEE_EDGES: f64 = 5.0;
+/// Spacing gained per edge of lag beyond the knee: a 24-edge period (lag 6.1–7.2) gets
+/// 1.55–2.1.
+pub const SLOPE_PER_EDGE: f64 = 0.5;
+/// Relief whose RMS is below this share of a mean edge is no pattern to read: the public
+/// smooth sphere's tessellation leaves 0.04 (with a lag of 15.6 and a lobe of −0.20), the
+/// public patterns have 0.21–0.47 and the scans 0.56–0.65.
+pub const MIN_RELIEF_EDGES: f64 = 0.1;
+/// The autocorrelation's minimum after the zero crossing (up to [`LOBE_REACH`] times its lag)
+/// must be at most this for a pattern to be trusted. The patterns of `bench/scales.py` whose
+/// lag passes the knee: −0.30 to −0.66; the scans (the public ones and the 12 holes of
+/// `cut_holes.py --scans`), whose lags of 5.9–9.0 all pass it: −0.06 to −0.18.
 pub const LOBE_MAX: f64 = -0.25;
 /// The largest automatic spacing, in mean edges.
 pub const MAX_SPACING: f64 = 3.0;
@@ -42,8 +47,11 @@ pub const MAX_SPACING: f64 = 3.0;
 pub struct ScaleEstimate {
     /// First lag, in mean edges, where the relief's autocorrelation falls through zero.
     pub zero_lag: Option<f64>,
-    /// The autocorrelation's minimum between that lag and [`LOBE_REACH`] times it.
+    /// The autocorrelation's minimum between that lag and [`LOBE_REACH`] times it (`None` when
+    /// the lag is below the knee: the lobe is not read then).
     pub lobe: Option<f64>,
+    /// RMS of the relief (O − S along the normal), in mean edges.
+    pub relief_rms: f64,
     /// Signature sample spacing in mean edges (1 = the default).
     pub spacing: f64,
 }
@@ -52,9 +60,10 @@ pub struct ScaleEstimate {
 /// coarse surface there (at the default window), `normals` S's vertex normals, `unit` the
 /// region's mean edge length.
 pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> ScaleEstimate {
-    let none = ScaleEstimate {
+    let mut none = ScaleEstimate {
         zero_lag: None,
         lobe: None,
+        relief_rms: 0.0,
         spacing: 1.0,
     };
     let n = o.len().min(s.len()).min(normals.len());
@@ -62,31 +71,34 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
         return none;
     }
     let heights: Vec<f64> = (0..n).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
-    let bins = (MAX_LAG_EDGES / BIN_EDGES) as usize;
-    let Some(c) = radial_autocorrelation(&o[..n], &heights, n.div_ceil(SAMPLES), BIN_EDGES * unit, bins) else {
+    let mean = heights.iter().sum::<f64>() / n as f64;
+    let relief_rms = (heights.iter().map(|h| (h - mean).powi(2)).sum::<f64>() / n as f64).sqrt() / unit;
+    none.relief_rms = relief_rms;
+    if relief_rms < MIN_RELIEF_EDGES {
+        return none;
+    }
+    let correlation = |max_lag: f64| {
+        let bins = (max_lag / BIN_EDGES) as usize;
+        radial_autocorrelation(&o[..n], &heights, n.div_ceil(SAMPLES), BIN_EDGES * unit, bins)
+    };
+    // A crossing before the knee keeps the default whatever follows it, and the lags up to
+    // just past the knee cost ((knee + 1) / max lag)² ≈ 1/16 of the whole: read those first.
+    let Some(near) = correlation(KNEE_EDGES + 1.0) else {
         return none;
     };
-    let lag = |b: usize| (b as f64 + 0.5) * BIN_EDGES;
-    // The first bin below zero, and the crossing interpolated from the last bin at or above
-    // zero before it. A bin that only grazes zero (above −CROSSING_EPS, as exact zeros of a
-    // grid-aligned pattern do in rounding) and is followed by positive ones is no crossing.
-    let mut last_nonneg: Option<(usize, f64)> = None;
-    let mut first_neg: Option<(usize, f64)> = None;
-    let mut crossing = None;
-    for (b, cb) in c.iter().enumerate() {
-        let Some(x) = *cb else { continue };
-        if x >= 0.0 {
-            last_nonneg = Some((b, x));
-            first_neg = None;
-            continue;
-        }
-        let (nb, nx) = *first_neg.get_or_insert((b, x));
-        if x < -CROSSING_EPS {
-            crossing = last_nonneg.map(|(pb, px)| (b, lag(pb) + (lag(nb) - lag(pb)) * px / (px - nx)));
-            break;
+    if let Some((_, zero_lag)) = zero_crossing(&near) {
+        if zero_lag <= KNEE_EDGES {
+            return ScaleEstimate {
+                zero_lag: Some(zero_lag),
+                ..none
+            };
         }
     }
-    let Some((k, zero_lag)) = crossing else {
+    let Some(c) = correlation(MAX_LAG_EDGES) else {
+        return none;
+    };
+    let bins = c.len();
+    let Some((k, zero_lag)) = zero_crossing(&c) else {
         return none;
     };
     let end = ((LOBE_REACH * zero_lag / BIN_EDGES) as usize).min(bins);
@@ -100,8 +112,33 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
     ScaleEstimate {
         zero_lag: Some(zero_lag),
         lobe,
+        relief_rms,
         spacing,
     }
+}
+
+/// The lag (in mean edges) where the correlation `c` (bins of [`BIN_EDGES`]) first falls
+/// through zero, with the bin that confirmed it: interpolated between the last bin at or above
+/// zero and the first one below it. A bin that only grazes zero (above −[`CROSSING_EPS`], as
+/// exact zeros of a grid-aligned pattern do in rounding) and is followed by positive ones is
+/// no crossing.
+fn zero_crossing(c: &[Option<f64>]) -> Option<(usize, f64)> {
+    let lag = |b: usize| (b as f64 + 0.5) * BIN_EDGES;
+    let mut last_nonneg: Option<(usize, f64)> = None;
+    let mut first_neg: Option<(usize, f64)> = None;
+    for (b, cb) in c.iter().enumerate() {
+        let Some(x) = *cb else { continue };
+        if x >= 0.0 {
+            last_nonneg = Some((b, x));
+            first_neg = None;
+            continue;
+        }
+        let (nb, nx) = *first_neg.get_or_insert((b, x));
+        if x < -CROSSING_EPS {
+            return last_nonneg.map(|(pb, px)| (b, lag(pb) + (lag(nb) - lag(pb)) * px / (px - nx)));
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -137,7 +174,7 @@ mod tests {
         let (o, s, n) = plane(egg_crate(12.0));
         let e = estimate_spacing(&o, &s, &n, 1.0);
         assert_eq!(e.spacing, 1.0, "{e:?}");
-        assert!(e.lobe.unwrap() <= LOBE_MAX, "{e:?}");
+        assert!(e.zero_lag.unwrap() < KNEE_EDGES, "{e:?}");
     }
 
     #[test]
@@ -160,6 +197,11 @@ mod tests {
         // A broad bump: correlated over long lags, no negative lobe worth the name.
         let (o, s, n) = plane(|x, y| (-((x - 60.0).powi(2) + (y - 60.0).powi(2)) / 800.0).exp());
         let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert_eq!(e.spacing, 1.0, "{e:?}");
+        // A 24-edge pattern a thousandth of an edge high is below the relief worth reading.
+        let (o, s, n) = plane(|x, y| 1e-3 * egg_crate(24.0)(x, y));
+        let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert!(e.relief_rms < MIN_RELIEF_EDGES, "{e:?}");
         assert_eq!(e.spacing, 1.0, "{e:?}");
         // A flat region has no relief at all.
         let (o, s, n) = plane(|_, _| 0.0);
