@@ -296,15 +296,27 @@ impl Default for FillParams {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("invalid parameter `{field}`: {reason}")]
 pub struct ParamError {
-    pub field: &'static str,
+    /// The parameter's path, e.g. `signature.size` (`params` for the document as a whole).
+    pub field: String,
     pub reason: String,
 }
 
 impl FillParams {
-    /// Parses JSON parameters: unknown fields and wrong types are errors naming the field.
+    /// Parses JSON parameters: unknown fields and wrong types are errors naming the field
+    /// (its path, through `serde_path_to_error`).
     pub fn from_json(text: &str) -> Result<FillParams, ParamError> {
-        let p: FillParams = serde_json::from_str(text).map_err(|e| ParamError {
-            field: "params",
+        let mut de = serde_json::Deserializer::from_str(text);
+        let parsed: Result<FillParams, _> = serde_path_to_error::deserialize(&mut de);
+        let p = parsed.map_err(|e| {
+            let path = e.path().to_string();
+            ParamError {
+                field: if path == "." { "params".into() } else { path },
+                reason: e.into_inner().to_string(),
+            }
+        })?;
+        // Trailing characters after the object are an error, as in `serde_json::from_str`.
+        de.end().map_err(|e| ParamError {
+            field: "params".into(),
             reason: e.to_string(),
         })?;
         p.validate()?;
@@ -313,7 +325,12 @@ impl FillParams {
 
     /// Checks value ranges.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let bad = |field, reason: String| Err(ParamError { field, reason });
+        let bad = |field: &str, reason: String| {
+            Err(ParamError {
+                field: field.into(),
+                reason,
+            })
+        };
         if let Some(r) = self.offset_radius {
             if !(r.is_finite() && r > 0.0) {
                 return bad("offset_radius", format!("must be a positive finite number, got {r}"));
@@ -371,5 +388,30 @@ impl FillParams {
             _ => {}
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signature_spacing_is_automatic_by_default_and_checked_when_given() {
+        assert_eq!(FillParams::default().signature.spacing, None);
+        let p = FillParams::from_json(r#"{"signature": {"spacing": null}}"#).unwrap();
+        assert_eq!(p.signature.spacing, None);
+        let p = FillParams::from_json(r#"{"signature": {"spacing": 2.5}}"#).unwrap();
+        assert_eq!(p.signature.spacing, Some(2.5));
+        for bad in ["0.1", "9", "-1", "0"] {
+            let e = FillParams::from_json(&format!(r#"{{"signature": {{"spacing": {bad}}}}}"#)).unwrap_err();
+            assert_eq!(e.field, "signature.spacing", "{bad}: {e}");
+        }
+        // Type errors name the parameter's path too, and trailing text is still an error.
+        let e = FillParams::from_json(r#"{"signature": {"spacing": "wide"}}"#).unwrap_err();
+        assert_eq!(e.field, "signature.spacing", "{e}");
+        let e = FillParams::from_json(r#"{"signature": {"size": 13, "sizes": 3}}"#).unwrap_err();
+        assert_eq!(e.field, "signature.sizes", "{e}");
+        let e = FillParams::from_json(r#"{"mode": "relief"} x"#).unwrap_err();
+        assert_eq!(e.field, "params", "{e}");
     }
 }

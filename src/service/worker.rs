@@ -132,7 +132,7 @@ struct Done {
 fn fill_problem(e: FillError) -> Failure {
     match e {
         FillError::Canceled => Failure::Canceled,
-        FillError::Param(p) => Failure::Problem(Problem::new(Kind::InvalidParams, p.to_string()).with_field(p.field)),
+        FillError::Param(p) => Failure::Problem(Problem::new(Kind::InvalidParams, p.to_string()).with_field(p.field.clone())),
         other => Failure::Problem(Problem::new(Kind::FillFailed, other.to_string())),
     }
 }
