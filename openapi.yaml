@@ -781,7 +781,7 @@ components:
           description: Exemplar vertices with a complete signature window (relief mode).
         sample_spacing:
           type: [number, 'null']
-          description: Signature sample spacing used, in mean edge lengths (relief mode) - 1, or more where the surroundings' relief has a period longer than one window.
+          description: Signature sample spacing used, in mean edge lengths (relief mode) - `signature.spacing` when given, else 1 or more where the surroundings' relief has a period longer than one window.
         relief:
           type: boolean
           description: Whether the hole received synthesized relief (false in smooth mode, or when relief was impossible for this hole; its warnings say why).
@@ -927,7 +927,7 @@ components:
               default: 0.75
             spacing:
               type: [number, 'null']
-              description: Distance between a signature window's samples, in mean edge lengths of the surroundings. `null` (default) - 1, or more where the surroundings' relief has a clear period longer than one window (the coarse smoothing, the exemplar ring's minimum radius and the copy's ramp follow the window's extent); the hole report's `sample_spacing` says what was used.
+              description: Distance between a signature window's samples, in mean edge lengths of the surroundings. `null` (default) - 1, or more where the surroundings' relief has a clear period longer than one window. Whatever is tied to the window follows (the implicit smoothing, the minimum radius of an automatic exemplar ring, the high-pass and drift cut-offs, the ramps); the hole report's `sample_spacing` says what was used.
               minimum: 0.25
               maximum: 8
               default: null

@@ -228,7 +228,7 @@ fn cmd_fill(
         let rim = h.rim.as_ref().map_or(String::new(), |r| {
             format!("; rim {:.1}° (surroundings {:.1}°)", r.rim_deg, r.surroundings_deg)
         });
-        // The window's scale, when the surroundings' period moved it off one mean edge.
+        // The window's scale, when it is not one mean edge per sample.
         let spacing = match h.sample_spacing {
             Some(sp) if sp != 1.0 => format!("; signature samples {sp:.2} mean edges apart"),
             _ => String::new(),

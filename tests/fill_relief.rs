@@ -379,7 +379,6 @@ fn a_pattern_coarser_than_the_window_widens_it() {
             ..FillParams::default()
         },
     );
-    assert_eq!(one_edge.report.holes[0].sample_spacing, Some(1.0));
     let (rms, truth_rms, corr) = stats(&auto.mesh);
     let (_, _, corr_one) = stats(&one_edge.mesh);
     eprintln!("period 24: spacing {spacing:.2}, rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (spacing 1: {corr_one:.3})");
@@ -389,4 +388,34 @@ fn a_pattern_coarser_than_the_window_widens_it() {
         "relief RMS {rms:.3} vs truth {truth_rms:.3}"
     );
     assert!(corr > corr_one, "correlation {corr:.3} not above spacing 1's {corr_one:.3}");
+}
+
+/// A pattern of about one window (domes of period 10 edges) keeps the samples one edge apart:
+/// the automatic fill is the `spacing: 1` fill, bit for bit.
+#[test]
+fn a_pattern_of_one_window_keeps_the_default_spacing() {
+    let (_t, input) = surface(domes);
+    let auto = fill(&input, Mode::Relief, Search::Fast);
+    let one_edge = fill_with(
+        &input,
+        &FillParams {
+            signature: meshmend::fill::params::Signature {
+                spacing: Some(1.0),
+                ..Default::default()
+            },
+            ..FillParams::default()
+        },
+    );
+    assert_eq!(auto.report.holes[0].sample_spacing, Some(1.0));
+    assert_eq!(auto.mesh.faces, one_edge.mesh.faces);
+    let same = auto
+        .mesh
+        .positions
+        .iter()
+        .zip(&one_edge.mesh.positions)
+        .all(|(a, b)| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits() && a.z.to_bits() == b.z.to_bits());
+    assert!(
+        same && auto.mesh.positions.len() == one_edge.mesh.positions.len(),
+        "the fills differ"
+    );
 }

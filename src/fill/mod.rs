@@ -122,8 +122,9 @@ pub struct HoleReport {
     pub exemplar_area_ratio: Option<f64>,
     /// Exemplar vertices with a complete signature window (relief mode).
     pub exemplars: Option<usize>,
-    /// Signature sample spacing in mean edge lengths (relief mode): 1, or more where the
-    /// surroundings' relief has a period longer than one window ([`scale`]).
+    /// Signature sample spacing in mean edge lengths (relief mode): `signature.spacing` when
+    /// given; else 1, or more where the surroundings' relief has a period longer than one
+    /// window ([`scale`]).
     pub sample_spacing: Option<f64>,
     /// Whether the hole received synthesized relief (false in smooth mode, or when relief
     /// synthesis was impossible for this hole: see its warnings).

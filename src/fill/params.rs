@@ -142,8 +142,9 @@ pub struct Signature {
     pub histogram: f64,
     /// Distance between a window's samples, in mean edge lengths of the surroundings, in
     /// [0.25, 8]. `None` (default): 1, or more where the surroundings' relief has a clear
-    /// period longer than one window ([`super::scale`]); the coarse smoothing, the offset
-    /// radius and the copy's ramp follow the window's extent.
+    /// period longer than one window ([`super::scale`]). Whatever is tied to the window
+    /// follows: the implicit smoothing of S, the minimum radius of an automatic exemplar ring,
+    /// the high-pass and drift cut-offs, and the copy's and the height match's ramps.
     pub spacing: Option<f64>,
 }
 

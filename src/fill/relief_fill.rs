@@ -114,7 +114,7 @@ pub fn relief_fill(
         coarse_surface(dom, &params.smoothing, window).map_err(|e| e.to_string())
     };
     let mut spacing = params.signature.spacing.unwrap_or(1.0);
-    let (mut dom, mut warns, mut edge) = region(spacing)?;
+    let (mut dom, mut warns, edge) = region(spacing)?;
     times.push(StageTime {
         stage: Stage::Offset.name(),
         seconds: t.elapsed().as_secs_f64(),
@@ -131,10 +131,23 @@ pub fn relief_fill(
         let normals = vertex_normals(&s[..nr], &region_topo);
         let estimate = estimate_spacing(&dom.positions[..nr], &s[..nr], &normals, edge);
         if estimate.spacing > 1.0 {
-            spacing = estimate.spacing;
-            (dom, warns, edge) = region(spacing)?;
-            s = coarse(&dom, edge, spacing)?;
-            region_topo = topology_of(&dom)?;
+            if canceled() {
+                return Err("canceled".into());
+            }
+            // The spacing is in the first region's edges, and stays so: a wider region of a
+            // scan may have a different mean edge. If no wider region fits, the first stays.
+            match region(estimate.spacing) {
+                Ok((wide, wide_warns, _)) => {
+                    spacing = estimate.spacing;
+                    (dom, warns) = (wide, wide_warns);
+                    s = coarse(&dom, edge, spacing)?;
+                    region_topo = topology_of(&dom)?;
+                }
+                Err(e) => warns.push(format!(
+                    "the surroundings' relief asks for signature samples {:.2} mean edges apart, but no wider exemplar region fits ({e}); kept 1",
+                    estimate.spacing
+                )),
+            }
         }
     }
     patch.warnings.extend(warns);
@@ -255,6 +268,7 @@ pub fn relief_fill(
                 state: state.clone(),
                 ring: &ring,
                 unit,
+                rim_rings: ((signature.size / 2) as f64 * spacing).round() as usize,
             };
             match synthesize(input, &signature, params.search, params.order, &order, canceled) {
                 Err(SynthesisError::NoExemplar(n)) if n > 3 => {

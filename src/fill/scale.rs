@@ -14,21 +14,24 @@ use crate::mesh::Vec3;
 
 /// Autocorrelation bins, in mean edges.
 const BIN_EDGES: f64 = 0.5;
-/// Lags read, in mean edges (the zero lag of a 24-edge period is about 7).
+/// Lags read, in mean edges (the zero lag of `bench/scales.py`'s 24-edge periods is 6.1–7.2).
 const MAX_LAG_EDGES: f64 = 24.0;
 /// How far below zero the correlation must fall for a crossing to count.
 const CROSSING_EPS: f64 = 0.02;
-/// About this many sample points (every k-th region vertex).
+/// At most this many sample points, at least half as many (every k-th region vertex, k =
+/// ⌈n / SAMPLES⌉).
 const SAMPLES: usize = 800;
 /// The lobe is looked for up to this many times the zero lag (a cosine's radial mean, J0,
 /// has its minimum at 1.6 times its first zero).
 const LOBE_REACH: f64 = 3.0;
-/// The zero-crossing lag, in mean edges, up to which the default spacing stays. On the public
-/// cases and the holes cut from their truths (periods of 10–12 edges) the lag is 1.2–4.5; on
-/// `bench/scales.py`'s periods of 18 and 24 edges 5.0–7.2.
+/// The zero-crossing lag, in mean edges, up to which the default spacing stays. The lag grows
+/// with the period, by a factor that depends on the pattern's shape (0.38 periods for plane
+/// ridges, 0.25–0.39 for `bench/scales.py`'s four patterns, 0.1 for the public bricks' sharp
+/// grooves). On the public cases and the holes cut from their truths (periods of 10–12
+/// edges) it is 1.2–4.5; on `bench/scales.py`'s periods of 18 and 24 edges 5.0–7.2.
 pub const KNEE_EDGES: f64 = 5.0;
-/// Spacing gained per edge of lag beyond the knee: a 24-edge period (lag 6.1–7.2) gets
-/// 1.55–2.1.
+/// Spacing gained per edge of lag beyond the knee: `bench/scales.py`'s 24-edge periods (lag
+/// 6.1–7.2) get 1.55–2.1; plane ridges of 24 edges (lag 9.1) get 3.
 pub const SLOPE_PER_EDGE: f64 = 0.5;
 /// Relief whose RMS is below this share of a mean edge is no pattern to read: the public
 /// smooth sphere's tessellation leaves 0.04 (with a lag of 15.6 and a lobe of −0.20), the
@@ -48,7 +51,8 @@ pub struct ScaleEstimate {
     /// First lag, in mean edges, where the relief's autocorrelation falls through zero.
     pub zero_lag: Option<f64>,
     /// The autocorrelation's minimum between that lag and [`LOBE_REACH`] times it (`None` when
-    /// the lag is below the knee: the lobe is not read then).
+    /// the lags up to just past the knee already hold a crossing below it: the lobe is not
+    /// read then).
     pub lobe: Option<f64>,
     /// RMS of the relief (O − S along the normal), in mean edges.
     pub relief_rms: f64,
@@ -167,6 +171,30 @@ mod tests {
             let (c, s) = (20f64.to_radians().cos(), 20f64.to_radians().sin());
             (k * (c * x + s * y)).sin() * (k * (c * y - s * x)).sin()
         }
+    }
+
+    #[test]
+    fn the_crossing_is_interpolated_and_a_graze_is_not_one() {
+        let lag = |b: usize| (b as f64 + 0.5) * BIN_EDGES;
+        // 1.0, 0.5, −0.5: the zero lies halfway between bins 1 and 2.
+        let (k, z) = zero_crossing(&[Some(1.0), Some(0.5), Some(-0.5)]).unwrap();
+        assert_eq!(k, 2);
+        assert!((z - 0.5 * (lag(1) + lag(2))).abs() < 1e-12, "{z}");
+        // A bin that grazes zero and recovers is no crossing; the later one is.
+        let c = [Some(1.0), Some(-0.01), Some(0.3), Some(0.2), Some(-0.2)];
+        let (k, z) = zero_crossing(&c).unwrap();
+        assert_eq!(k, 4);
+        assert!((z - 0.5 * (lag(3) + lag(4))).abs() < 1e-12, "{z}");
+        // A graze followed by a deep bin: the crossing lies before the graze's bin.
+        let (k, z) = zero_crossing(&[Some(1.0), Some(-0.01), Some(-0.5)]).unwrap();
+        assert_eq!(k, 2);
+        assert!(z > lag(0) && z < lag(1), "{z}");
+        // Unreached bins are skipped; a series that never falls below −ε has no crossing,
+        // nor has one that starts below zero (nothing to interpolate from).
+        let (_, z) = zero_crossing(&[Some(1.0), None, None, Some(-1.0)]).unwrap();
+        assert!((z - 0.5 * (lag(0) + lag(3))).abs() < 1e-12, "{z}");
+        assert_eq!(zero_crossing(&[Some(1.0), Some(-0.01), Some(0.5)]), None);
+        assert_eq!(zero_crossing(&[Some(-0.5), Some(-0.6)]), None);
     }
 
     #[test]

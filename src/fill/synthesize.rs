@@ -55,6 +55,9 @@ pub struct SynthesisInput<'a> {
     pub ring: &'a [usize],
     /// World-space sample spacing.
     pub unit: f64,
+    /// Hole rings whose windows still reach the loop: half a window's extent, in rings (n / 2
+    /// with samples one mean edge apart; more where the spacing is wider, fill/scale.rs).
+    pub rim_rings: usize,
 }
 
 /// The result: relief for every vertex (hole vertices filled) and, per hole vertex, its
@@ -471,7 +474,7 @@ pub fn synthesize(
     };
     let coherence_visit: Vec<usize> = match order {
         Order::Context => visit.clone(),
-        Order::Spiral => core_first(input.ring, hole_order, half as usize),
+        Order::Spiral => core_first(input.ring, hole_order, input.rim_rings),
     };
     for pass in 0..2 {
         let visit = if pass == 0 { &visit } else { &coherence_visit };
@@ -569,7 +572,7 @@ pub fn synthesize(
         },
         hole_order,
         &sources,
-        half as usize,
+        input.rim_rings,
         &knn,
     );
     for (v, r) in votes {
