@@ -369,16 +369,7 @@ fn a_pattern_coarser_than_the_window_widens_it() {
     let auto = fill(&input, Mode::Relief, Search::Fast);
     check_closed_and_untouched(&input, &auto.mesh);
     let spacing = auto.report.holes[0].sample_spacing.expect("relief ran");
-    let one_edge = fill_with(
-        &input,
-        &FillParams {
-            signature: meshmend::fill::params::Signature {
-                spacing: Some(1.0),
-                ..Default::default()
-            },
-            ..FillParams::default()
-        },
-    );
+    let one_edge = fill_at_one_edge(&input);
     let (rms, truth_rms, corr) = stats(&auto.mesh);
     let (_, _, corr_one) = stats(&one_edge.mesh);
     eprintln!("period 24: spacing {spacing:.2}, rms {rms:.3} (truth {truth_rms:.3}), corr {corr:.3} (spacing 1: {corr_one:.3})");
@@ -390,14 +381,10 @@ fn a_pattern_coarser_than_the_window_widens_it() {
     assert!(corr > corr_one, "correlation {corr:.3} not above spacing 1's {corr_one:.3}");
 }
 
-/// A pattern of about one window (domes of period 10 edges) keeps the samples one edge apart:
-/// the automatic fill is the `spacing: 1` fill, bit for bit.
-#[test]
-fn a_pattern_of_one_window_keeps_the_default_spacing() {
-    let (_t, input) = surface(domes);
-    let auto = fill(&input, Mode::Relief, Search::Fast);
-    let one_edge = fill_with(
-        &input,
+/// The default relief fill with the signature samples one mean edge apart.
+fn fill_at_one_edge(input: &Mesh) -> FillOutcome {
+    fill_with(
+        input,
         &FillParams {
             signature: meshmend::fill::params::Signature {
                 spacing: Some(1.0),
@@ -405,7 +392,16 @@ fn a_pattern_of_one_window_keeps_the_default_spacing() {
             },
             ..FillParams::default()
         },
-    );
+    )
+}
+
+/// A pattern of about one window (domes of period 10 edges) keeps the samples one edge apart:
+/// the automatic fill is the `spacing: 1` fill, bit for bit.
+#[test]
+fn a_pattern_of_one_window_keeps_the_default_spacing() {
+    let (_t, input) = surface(domes);
+    let auto = fill(&input, Mode::Relief, Search::Fast);
+    let one_edge = fill_at_one_edge(&input);
     assert_eq!(auto.report.holes[0].sample_spacing, Some(1.0));
     assert_eq!(auto.mesh.faces, one_edge.mesh.faces);
     let same = auto
