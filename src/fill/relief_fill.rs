@@ -93,9 +93,9 @@ pub fn relief_fill(
     };
     // The offset region and S for a given sample spacing (in mean edges): the band must hold
     // whole windows between the hole and the rim, and S's low-pass follows the window.
-    let region = |spacing: f64| -> Result<(Domain, Vec<String>, f64), String> {
+    let region = |spacing: f64| -> Result<(Domain, Vec<String>), String> {
         let min_radius = 2.0 * (params.signature.size - 1) as f64 * loop_unit * spacing;
-        let (dom, warns) = offset_domain(
+        offset_domain(
             mesh,
             topo,
             loop_vertices,
@@ -105,16 +105,16 @@ pub fn relief_fill(
             params.offset_radius,
             min_radius,
         )
-        .map_err(|e| e.to_string())?;
-        let edge = Mesh::new(dom.positions[..dom.n_region].to_vec(), dom.faces[..dom.n_region_faces].to_vec()).mean_edge_length();
-        Ok((dom, warns, edge))
+        .map_err(|e| e.to_string())
     };
     let coarse = |dom: &Domain, edge: f64, spacing: f64| {
         let window = (params.signature.size - 1) as f64 * edge * spacing;
         coarse_surface(dom, &params.smoothing, window).map_err(|e| e.to_string())
     };
     let mut spacing = params.signature.spacing.unwrap_or(1.0);
-    let (mut dom, mut warns, edge) = region(spacing)?;
+    let (mut dom, mut warns) = region(spacing)?;
+    // The spacing is counted in this first region's mean edges, also where a wider one follows.
+    let edge = Mesh::new(dom.positions[..dom.n_region].to_vec(), dom.faces[..dom.n_region_faces].to_vec()).mean_edge_length();
     times.push(StageTime {
         stage: Stage::Offset.name(),
         seconds: t.elapsed().as_secs_f64(),
@@ -134,10 +134,10 @@ pub fn relief_fill(
             if canceled() {
                 return Err("canceled".into());
             }
-            // The spacing is in the first region's edges, and stays so: a wider region of a
-            // scan may have a different mean edge. If no wider region fits, the first stays.
+            // A wider region of a scan may have another mean edge; the spacing stays in the
+            // first's. If no wider region fits, the first stays.
             match region(estimate.spacing) {
-                Ok((wide, wide_warns, _)) => {
+                Ok((wide, wide_warns)) => {
                     spacing = estimate.spacing;
                     (dom, warns) = (wide, wide_warns);
                     s = coarse(&dom, edge, spacing)?;
