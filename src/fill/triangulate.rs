@@ -84,18 +84,40 @@ pub fn triangulate_hole(
     let first: Vec<u32> = (0..n as u32).collect();
     let first_normals: Vec<Option<Vec3>> = edge_normals.iter().map(|&v| Some(v)).collect();
     let mut work = vec![(first, first_normals)];
+    // A chord bounds both of its pieces, so a diagonal between two of its points can be
+    // triangulated in both: one edge with four faces. A piece may not use an edge that an
+    // earlier piece already holds (a piece's own boundary edges are no diagonals of it).
+    let mut used: HashSet<(u32, u32)> = HashSet::new();
+    let mut solve = |ids: &[u32], normals: &[Option<Vec3>], all: &[Vec3], tris: &mut Vec<[u32; 3]>| {
+        let mut piece_forbidden;
+        let mut forbid = forbidden;
+        if !used.is_empty() {
+            let members: HashSet<u32> = ids.iter().copied().collect();
+            piece_forbidden = forbidden.clone();
+            piece_forbidden.extend(used.iter().filter(|&&(a, b)| members.contains(&a) && members.contains(&b)));
+            forbid = &piece_forbidden;
+        }
+        let first = tris.len();
+        liepa_dp(all, ids, normals, forbid, tris);
+        for t in &tris[first..] {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                used.insert((a.min(b), a.max(b)));
+            }
+        }
+    };
     while let Some((ids, normals)) = work.pop() {
         if canceled() {
             return None;
         }
         if ids.len() <= params.max_dp_vertices.max(3) {
-            liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
+            solve(&ids, &normals, &all, &mut out.triangles);
             continue;
         }
         let Some((a, b, inserted)) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge) else {
             // no chord both crosses the hole and shrinks the loop (e.g. a zero-width crack):
             // solve this piece directly
-            liepa_dp(&all, &ids, &normals, forbidden, &mut out.triangles);
+            solve(&ids, &normals, &all, &mut out.triangles);
             continue;
         };
         out.splits += 1;
@@ -322,6 +344,7 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &Has
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::HashMap;
 
     fn diagonal(tris: &[[u32; 3]]) -> (u32, u32) {
         // the one edge of a two-triangle quad that both triangles share
@@ -354,6 +377,54 @@ mod tests {
         let sagitta = r * (1.0 - alpha.cos());
         assert!((lift - sagitta).abs() < 0.1 * sagitta, "lift {lift} vs sagitta {sagitta}");
         assert!((hermite_chord_point(pa, pb, pa / r, pb / r, 1.0) - pb).norm() < 1e-12);
+    }
+
+    /// Loops on a sphere (normals radial, so split chords bow outward like the surface), with a
+    /// wavy rim and a small DP limit: many chords, each with inserted points.
+    #[test]
+    fn split_loops_triangulate_to_a_manifold_disk() {
+        let params = TriangulateParams {
+            max_dp_vertices: 24,
+            ..TriangulateParams::default()
+        };
+        for (n, waves, depth) in [(150usize, 5.0f64, 0.25f64), (240, 7.0, 0.3), (199, 3.0, 0.4), (301, 11.0, 0.15)] {
+            let r = 10.0;
+            let pts: Vec<Vec3> = (0..n)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * i as f64 / n as f64;
+                    let a = 0.6 * (1.0 + depth * (waves * t).sin());
+                    // surface on the left of the walk seen from outside: walk clockwise
+                    Vec3::new(r * a.sin() * t.cos(), -r * a.sin() * t.sin(), r * a.cos())
+                })
+                .collect();
+            let normals: Vec<Vec3> = pts.iter().map(|p| -p / r).collect();
+            let tri = triangulate_hole(&pts, &normals, &normals, &HashSet::new(), &params, &|| false).unwrap();
+            assert!(
+                tri.splits > 0 && !tri.extra_points.is_empty(),
+                "loop {n}: chords with inserted points"
+            );
+            let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+            for t in &tri.triangles {
+                assert!(t[0] != t[1] && t[1] != t[2] && t[2] != t[0], "loop {n}: degenerate triangle {t:?}");
+                for k in 0..3 {
+                    *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+                }
+            }
+            for (&(a, b), &c) in &directed {
+                assert_eq!(c, 1, "loop {n}: edge ({a}, {b}) used {c} times in the same direction");
+                let step = (b as usize + n - a as usize) % n;
+                let on_loop = (a as usize) < n && (b as usize) < n && (step == 1 || step == n - 1);
+                let inner = directed.contains_key(&(b, a));
+                assert!(
+                    on_loop != inner,
+                    "loop {n}: edge ({a}, {b}) is neither a loop edge nor shared by two triangles"
+                );
+            }
+            // a disk: V − E + F = 1
+            let v = n + tri.extra_points.len();
+            let e = directed.keys().filter(|&&(a, b)| a < b || !directed.contains_key(&(b, a))).count();
+            assert_eq!(v as i64 - e as i64 + tri.triangles.len() as i64, 1, "loop {n}: not a disk");
+        }
     }
 
     #[test]
