@@ -329,10 +329,12 @@ fn fill(
             Ok(x) => x,
             Err(FillError::Canceled) => return Err(FillError::Canceled),
             Err(e) => {
-                failed.push(FailedHole {
-                    loop_index: li,
-                    reason: e.to_string(),
-                });
+                // The loop index has its own field (and the error's message would repeat it).
+                let reason = match e {
+                    FillError::Hole { reason, .. } => reason,
+                    e => e.to_string(),
+                };
+                failed.push(FailedHole { loop_index: li, reason });
                 continue;
             }
         };
