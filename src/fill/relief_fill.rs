@@ -234,6 +234,21 @@ pub fn relief_fill(
         for &v in dom.hole_loop.iter().chain(&dom.rim) {
             state[v as usize] = ReliefState::Invalid;
         }
+        // Where S has collapsed (a thin feature smoothed to a point), δS divides by a vanishing
+        // area: its relief is no data either (§2.5's guard against degenerate triangles).
+        let collapsed = collapsed_vertices(&dom.positions[..nr], &region_topo, &s, &dom.topology);
+        let mut dropped = 0;
+        for &v in &collapsed {
+            if state[v] == ReliefState::Known {
+                state[v] = ReliefState::Invalid;
+                dropped += 1;
+            }
+        }
+        if dropped > 0 {
+            patch.warnings.push(format!(
+                "{dropped} surrounding vertex(es) where the coarse surface collapsed (a feature thinner than the signature window) are not used as exemplars"
+            ));
+        }
         // Or, with `loop_relief: synthesized`, the loop's full-ring relief is synthesized first.
         let loop_syn = params.loop_relief == LoopRelief::Synthesized;
         if loop_syn {
@@ -458,6 +473,20 @@ pub fn relief_fill(
     ))
 }
 
+/// A region vertex whose area on S is below this share of its area on O lies where the
+/// smoothing collapsed the surface. Measured on the interior region vertices: the public
+/// cases' smallest ratio is 0.12 (the dragon scan; the synthetic cases 0.69–1.0), a thin
+/// feature smoothed to a point reaches 1e-5 (bench/other_scans.py, README).
+const COLLAPSED_AREA_RATIO: f64 = 0.1;
+
+/// Region vertices (local indices below `o.len()`) whose one-ring area on S has shrunk below
+/// [`COLLAPSED_AREA_RATIO`] of their area on O.
+fn collapsed_vertices(o: &[Vec3], region_topo: &Topology, s: &[Vec3], topo: &Topology) -> Vec<usize> {
+    let area_o = vertex_areas(o, region_topo);
+    let area_s = vertex_areas(s, topo);
+    (0..o.len()).filter(|&v| area_s[v] < COLLAPSED_AREA_RATIO * area_o[v]).collect()
+}
+
 /// Hole vertices breadth-first from the loop inward (the thesis' spiral), and each domain
 /// vertex's ring: its edge distance from the loop through the hole (0 on the loop,
 /// `usize::MAX` in the region and for hole vertices the walk does not reach).
@@ -504,6 +533,46 @@ fn relax_tangential(x: &mut [Vec3], topo: &Topology, first: usize, iterations: u
             let d = c - prev[v];
             let n = normals[v];
             x[v] = prev[v] + (d - n * n.dot(&d)) * 0.5;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generate::square_grid;
+
+    #[test]
+    fn collapsed_vertices_are_where_s_shrank_to_a_point() {
+        let o = square_grid(9, 9, 1.0);
+        let topo = Topology::build(o.positions.len(), &o.faces).unwrap();
+        // An untouched S, and one shrunk uniformly by half (areas ×0.25): nothing collapsed.
+        assert!(collapsed_vertices(&o.positions, &topo, &o.positions, &topo).is_empty());
+        let half: Vec<Vec3> = o.positions.iter().map(|p| p * 0.5).collect();
+        assert!(collapsed_vertices(&o.positions, &topo, &half, &topo).is_empty());
+        // A 5 × 5 block pulled to within 1e-3 of its centre: the 3 × 3 inside it, whose rings
+        // lie in the block, collapse; vertices outside the block do not.
+        let centre = o.positions[4 * 10 + 4];
+        let mut s = o.positions.clone();
+        let block = |i: usize, j: usize| (2..7).contains(&i) && (2..7).contains(&j);
+        for j in 0..10 {
+            for i in 0..10 {
+                if block(i, j) {
+                    s[j * 10 + i] = centre + (s[j * 10 + i] - centre) * 1e-3;
+                }
+            }
+        }
+        let c = collapsed_vertices(&o.positions, &topo, &s, &topo);
+        for j in 0..10 {
+            for i in 0..10 {
+                let inner = (3..6).contains(&i) && (3..6).contains(&j);
+                if inner {
+                    assert!(c.contains(&(j * 10 + i)), "({i}, {j}) is collapsed");
+                }
+                if !block(i, j) {
+                    assert!(!c.contains(&(j * 10 + i)), "({i}, {j}) outside the block is not");
+                }
+            }
         }
     }
 }
