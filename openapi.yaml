@@ -782,6 +782,10 @@ components:
         sample_spacing:
           type: [number, 'null']
           description: Signature sample spacing used, in mean edge lengths (relief mode) - `signature.spacing` when given, else 1 or more where the surroundings' relief has a period longer than one window.
+        coarse_smoothing:
+          type: [string, 'null']
+          enum: [implicit, explicit, null]
+          description: How the coarse surface S was smoothed (relief mode) - `smoothing.method`, with `auto` resolved.
         relief:
           type: boolean
           description: Whether the hole received synthesized relief (false in smooth mode, or when relief was impossible for this hole; its warnings say why).
@@ -879,9 +883,9 @@ components:
           properties:
             method:
               type: string
-              enum: [implicit, explicit]
-              default: implicit
-              description: '`implicit`: one step tied to the signature window; `explicit`: the thesis'' curvature flow (`iterations` × `lambda`).'
+              enum: [auto, implicit, explicit]
+              default: auto
+              description: '`implicit`: one step tied to the signature window; `explicit`: the thesis'' curvature flow (`iterations` × `lambda`); `auto`: implicit where the surroundings'' relief has a pattern scale, explicit where it is broadband (a scan''s: a window-scale low-pass would remove its shape too). The hole report''s `coarse_smoothing` says which was used.'
             iterations:
               type: integer
               minimum: 0
@@ -999,7 +1003,7 @@ components:
           mode: smooth
           holes: auto
           offset_radius: null
-          smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
+          smoothing: {method: auto, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75, spacing: null}
           search: fast
           order: spiral
@@ -1051,7 +1055,7 @@ components:
           mode: smooth
           holes: auto
           offset_radius: null
-          smoothing: {method: implicit, iterations: 15, lambda: 0.5, relax_iterations: 5}
+          smoothing: {method: auto, iterations: 15, lambda: 0.5, relax_iterations: 5}
           signature: {size: 13, k: 3, metric: mixed, weight: 0.5, histogram: 0.75, spacing: null}
           search: fast
           order: spiral

@@ -233,8 +233,13 @@ fn cmd_fill(
             Some(sp) if sp != 1.0 => format!("; signature samples {sp:.2} mean edges apart"),
             _ => String::new(),
         };
+        // The thesis' explicit flow, which `auto` picks for broadband (scan) relief.
+        let smoothing = match h.coarse_smoothing {
+            Some(meshmend::fill::params::SmoothingMethod::Explicit) => "; coarse surface smoothed explicitly",
+            _ => "",
+        };
         eprintln!(
-            "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}{rim}{spacing}",
+            "hole (loop {}): {} boundary edges, +{} vertices, +{} faces; {}{rim}{spacing}{smoothing}",
             h.loop_index,
             h.boundary_edges,
             h.vertices_added,

@@ -415,3 +415,62 @@ fn a_pattern_of_one_window_keeps_the_default_spacing() {
         "the fills differ"
     );
 }
+
+/// `smoothing.method: auto` reads the surroundings: broadband relief (bumps and dents of many
+/// sizes at irregular places, as a scan has) gets the explicit smoothing, a pattern of one
+/// window the implicit one; each automatic fill equals, bit for bit, the fill with that method
+/// set by hand.
+#[test]
+fn auto_smoothing_is_explicit_for_broadband_relief_and_implicit_for_a_pattern() {
+    use meshmend::fill::params::{Smoothing, SmoothingMethod};
+    let mut seed = 2024u64;
+    let mut next = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let bumps: Vec<(f64, f64, f64, f64)> = (0..40)
+        .map(|_| {
+            (
+                80.0 * next(),
+                80.0 * next(),
+                5.0 + 9.0 * next(),
+                if next() < 0.5 { -1.0 } else { 1.0 },
+            )
+        })
+        .collect();
+    let mut broadband = triangular_lattice(80.0, 80.0, 1.0);
+    for p in &mut broadband.positions {
+        p.z = bumps
+            .iter()
+            .map(|&(cx, cy, w, a)| a * (-((p.x - cx).powi(2) + (p.y - cy).powi(2)) / (w * w)).exp())
+            .sum();
+    }
+    let broadband = cut_hole(&broadband, Vec3::new(CENTER.0, CENTER.1, 0.0), HOLE_RADIUS);
+    let (_t, pattern) = surface(domes);
+    let with = |input: &Mesh, method: SmoothingMethod| {
+        fill_with(
+            input,
+            &FillParams {
+                smoothing: Smoothing {
+                    method,
+                    ..Smoothing::default()
+                },
+                ..FillParams::default()
+            },
+        )
+    };
+    let bits = |m: &Mesh| {
+        m.positions
+            .iter()
+            .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+            .collect::<Vec<_>>()
+    };
+    for (input, expected) in [(&broadband, SmoothingMethod::Explicit), (&pattern, SmoothingMethod::Implicit)] {
+        let auto = fill(input, Mode::Relief, Search::Fast);
+        check_closed_and_untouched(input, &auto.mesh);
+        assert_eq!(auto.report.holes[0].coarse_smoothing, Some(expected));
+        let forced = with(input, expected);
+        assert_eq!(forced.report.holes[0].coarse_smoothing, Some(expected));
+        assert!(bits(&auto.mesh) == bits(&forced.mesh), "auto differs from {expected:?}");
+    }
+}

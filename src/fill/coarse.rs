@@ -45,7 +45,8 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
     let normals = vertex_normals(region_pos, &region_topo);
     let mut s: Vec<Vec3> = region_pos.to_vec();
     match smoothing.method {
-        SmoothingMethod::Implicit => {
+        // `auto` is resolved by the caller (relief_fill.rs); unresolved, it is the implicit step.
+        SmoothingMethod::Implicit | SmoothingMethod::Auto => {
             // One solve over the whole domain, region and fill together, only the rim fixed:
             // region vertices (the loop included) are low-passed, fill vertices carry no data
             // and follow the smooth continuation of the low-passed surroundings. Smoothing the

@@ -126,6 +126,8 @@ pub struct HoleReport {
     /// given; else 1, or more where the surroundings' relief has a period longer than one
     /// window ([`scale`]).
     pub sample_spacing: Option<f64>,
+    /// How the coarse surface S was smoothed (relief mode; `auto` resolved).
+    pub coarse_smoothing: Option<params::SmoothingMethod>,
     /// Whether the hole received synthesized relief (false in smooth mode, or when relief
     /// synthesis was impossible for this hole: see its warnings).
     pub relief: bool,
@@ -363,6 +365,7 @@ fn fill(
             exemplar_area_ratio: info.as_ref().map(|i| i.area_ratio),
             exemplars: info.as_ref().map(|i| i.exemplars),
             sample_spacing: info.as_ref().map(|i| i.sample_spacing),
+            coarse_smoothing: info.as_ref().map(|i| i.smoothing),
             relief: info.is_some(),
             rim: info.as_ref().and_then(|i| i.rim.clone()),
             vertices_added: patch.new_positions.len(),

@@ -72,9 +72,17 @@ impl<'de> Deserialize<'de> for HoleSelection {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SmoothingMethod {
+    /// `implicit` where the surroundings' relief has a pattern scale, `explicit` where it is
+    /// broadband, as a scan's is ([`super::scale::ScaleEstimate::broadband`]): a low-pass at
+    /// the window's scale removes a scan's shape as well as its relief. Default: on 30 scored
+    /// scan holes (bench/other_scans.py, cut_holes.py --scans, the public scans) the relief
+    /// fills more than 0.1 above the smooth fill's drift_rms go from 4 to 1 and the mean
+    /// drift_rms falls in each set; none of 88 patterned holes is broadband (README,
+    /// Decisions "Coarse smoothing of broadband relief").
+    #[default]
+    Auto,
     /// One implicit step `(I + t·L)P' = P` whose strength `t` is tied to the signature window,
     /// so that relief at the pattern scale is fully removed from S.
-    #[default]
     Implicit,
     /// The thesis' explicit curvature flow, `iterations` steps of size `lambda`.
     Explicit,
@@ -96,7 +104,7 @@ pub struct Smoothing {
 impl Default for Smoothing {
     fn default() -> Self {
         Smoothing {
-            method: SmoothingMethod::Implicit,
+            method: SmoothingMethod::Auto,
             iterations: 15,
             lambda: 0.5,
             relax_iterations: 5,

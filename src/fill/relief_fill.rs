@@ -11,7 +11,7 @@ use nalgebra::Matrix2;
 use super::coarse::coarse_surface;
 use super::heights::{HeightFrame, copy_source_heights, match_relief_heights};
 use super::offset::{Domain, offset_domain};
-use super::params::{FillParams, LoopRelief};
+use super::params::{FillParams, LoopRelief, Smoothing, SmoothingMethod};
 use super::reconstruct::{BilaplacianLowpass, ExtraRow, Reconstruction, drift_weight};
 use super::scale::estimate_spacing;
 use super::seam::{SeamDomain, reference_dihedral, repair_seam_kinks, rim_percentile, sharpen_rim};
@@ -38,6 +38,8 @@ pub struct ReliefInfo {
     pub exemplars: usize,
     /// Signature sample spacing used, in mean edges (fill/scale.rs).
     pub sample_spacing: f64,
+    /// How S was smoothed (`auto` resolved).
+    pub smoothing: SmoothingMethod,
     pub domain_vertices: usize,
     pub rim: Option<RimReport>,
 }
@@ -107,9 +109,15 @@ pub fn relief_fill(
         )
         .map_err(|e| e.to_string())
     };
-    let coarse = |dom: &Domain, edge: f64, spacing: f64| {
+    // `auto` smoothing starts implicit; broadband relief (a scan's) switches it to explicit.
+    let auto_smoothing = params.smoothing.method == SmoothingMethod::Auto;
+    let mut smoothing = params.smoothing.clone();
+    if auto_smoothing {
+        smoothing.method = SmoothingMethod::Implicit;
+    }
+    let coarse = |dom: &Domain, edge: f64, spacing: f64, smoothing: &Smoothing| {
         let window = (params.signature.size - 1) as f64 * edge * spacing;
-        coarse_surface(dom, &params.smoothing, window).map_err(|e| e.to_string())
+        coarse_surface(dom, smoothing, window).map_err(|e| e.to_string())
     };
     let mut spacing = params.signature.spacing.unwrap_or(1.0);
     let (mut dom, mut warns) = region(spacing)?;
@@ -123,14 +131,19 @@ pub fn relief_fill(
     // default window; a clear period longer than the window spreads the samples, and the
     // region and S are built again at that scale (timed with the smoothing).
     let t = begin(Stage::Smooth)?;
-    let mut s = coarse(&dom, edge, spacing)?;
+    let mut s = coarse(&dom, edge, spacing, &smoothing)?;
     let topology_of = |dom: &Domain| Topology::build(dom.n_region, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string());
     let mut region_topo = topology_of(&dom)?;
-    if params.signature.spacing.is_none() {
+    if params.signature.spacing.is_none() || auto_smoothing {
         let nr = dom.n_region;
         let normals = vertex_normals(&s[..nr], &region_topo);
         let estimate = estimate_spacing(&dom.positions[..nr], &s[..nr], &normals, edge);
-        if estimate.spacing > 1.0 {
+        if auto_smoothing && estimate.broadband {
+            // No pattern scale to separate: the window-scale low-pass would take the shape
+            // with the relief (README, Decisions "Coarse smoothing of broadband relief").
+            smoothing.method = SmoothingMethod::Explicit;
+            s = coarse(&dom, edge, spacing, &smoothing)?;
+        } else if params.signature.spacing.is_none() && estimate.spacing > 1.0 {
             if canceled() {
                 return Err("canceled".into());
             }
@@ -140,7 +153,7 @@ pub fn relief_fill(
                 Ok((wide, wide_warns)) => {
                     spacing = estimate.spacing;
                     (dom, warns) = (wide, wide_warns);
-                    s = coarse(&dom, edge, spacing)?;
+                    s = coarse(&dom, edge, spacing, &smoothing)?;
                     region_topo = topology_of(&dom)?;
                 }
                 Err(e) => warns.push(format!(
@@ -466,6 +479,7 @@ pub fn relief_fill(
             area_ratio: dom.area_ratio,
             exemplars: synth.exemplars,
             sample_spacing: spacing,
+            smoothing: smoothing.method,
             domain_vertices: nd,
             rim,
         },

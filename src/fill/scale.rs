@@ -58,6 +58,11 @@ pub struct ScaleEstimate {
     pub relief_rms: f64,
     /// Signature sample spacing in mean edges (1 = the default).
     pub spacing: f64,
+    /// Relief without a pattern scale: it is there (RMS at least [`MIN_RELIEF_EDGES`]), but
+    /// its correlation reaches past the knee (or never crosses zero) without a pattern's deep
+    /// lobe. Every scan hole measured is so (lags 5.9–9.0, lobes −0.06 to −0.18), no pattern
+    /// of the public scale is (lags 1.2–4.5).
+    pub broadband: bool,
 }
 
 /// Reads the spacing from the region's relief: `o` the input positions of the region, `s` the
@@ -69,6 +74,7 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
         lobe: None,
         relief_rms: 0.0,
         spacing: 1.0,
+        broadband: false,
     };
     let n = o.len().min(s.len()).min(normals.len());
     if n < 2 || !(unit > 0.0) {
@@ -103,7 +109,8 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
     };
     let bins = c.len();
     let Some((k, zero_lag)) = zero_crossing(&c) else {
-        return none;
+        // correlated beyond every lag read: a shape, not a pattern
+        return ScaleEstimate { broadband: true, ..none };
     };
     let end = ((LOBE_REACH * zero_lag / BIN_EDGES) as usize).min(bins);
     let lobe = c[k..end.max(k + 1)].iter().flatten().copied().fold(f64::INFINITY, f64::min);
@@ -118,6 +125,7 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
         lobe,
         relief_rms,
         spacing,
+        broadband: !lobe.is_some_and(|l| l <= LOBE_MAX),
     }
 }
 
@@ -203,6 +211,7 @@ mod tests {
         let e = estimate_spacing(&o, &s, &n, 1.0);
         assert_eq!(e.spacing, 1.0, "{e:?}");
         assert!(e.zero_lag.unwrap() < KNEE_EDGES, "{e:?}");
+        assert!(!e.broadband, "a pattern is not broadband: {e:?}");
     }
 
     #[test]
@@ -213,6 +222,7 @@ mod tests {
         let e32 = estimate_spacing(&o, &s, &n, 1.0);
         assert!(e24.spacing > 1.4, "{e24:?}");
         assert!(e32.spacing > e24.spacing, "{e24:?} {e32:?}");
+        assert!(!e24.broadband && !e32.broadband, "{e24:?} {e32:?}");
         // The lag is read in mean edges: a 12-unit period on a mesh of half-unit edges reads
         // as the 24-edge period.
         let (o, s, n) = plane(egg_crate(12.0));
@@ -226,13 +236,47 @@ mod tests {
         let (o, s, n) = plane(|x, y| (-((x - 60.0).powi(2) + (y - 60.0).powi(2)) / 800.0).exp());
         let e = estimate_spacing(&o, &s, &n, 1.0);
         assert_eq!(e.spacing, 1.0, "{e:?}");
+        assert!(e.broadband, "{e:?}");
         // A 24-edge pattern a thousandth of an edge high is below the relief worth reading.
         let (o, s, n) = plane(|x, y| 1e-3 * egg_crate(24.0)(x, y));
         let e = estimate_spacing(&o, &s, &n, 1.0);
         assert!(e.relief_rms < MIN_RELIEF_EDGES, "{e:?}");
         assert_eq!(e.spacing, 1.0, "{e:?}");
+        assert!(!e.broadband, "too faint to read: {e:?}");
         // A flat region has no relief at all.
         let (o, s, n) = plane(|_, _| 0.0);
-        assert_eq!(estimate_spacing(&o, &s, &n, 1.0).spacing, 1.0);
+        let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert_eq!(e.spacing, 1.0);
+        assert!(!e.broadband, "{e:?}");
+    }
+
+    #[test]
+    fn scattered_bumps_of_many_sizes_are_broadband() {
+        // What a scan's surroundings look like against S: bumps and dents of 6–16 edges at
+        // irregular places, no common period (a fixed linear congruential sequence).
+        let mut seed = 12345u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let bumps: Vec<(f64, f64, f64, f64)> = (0..60)
+            .map(|_| {
+                (
+                    120.0 * next(),
+                    120.0 * next(),
+                    6.0 + 10.0 * next(),
+                    if next() < 0.5 { -1.0 } else { 1.0 },
+                )
+            })
+            .collect();
+        let (o, s, n) = plane(|x, y| {
+            bumps
+                .iter()
+                .map(|&(cx, cy, w, a)| a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (w * w)).exp())
+                .sum()
+        });
+        let e = estimate_spacing(&o, &s, &n, 1.0);
+        assert_eq!(e.spacing, 1.0, "{e:?}");
+        assert!(e.broadband, "{e:?}");
     }
 }
