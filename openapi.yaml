@@ -885,7 +885,7 @@ components:
               type: string
               enum: [auto, implicit, explicit]
               default: auto
-              description: '`implicit`: one step tied to the signature window; `explicit`: the thesis'' curvature flow (`iterations` × `lambda`); `auto`: implicit where the surroundings'' relief has a pattern scale, explicit where it is broadband (a scan''s: a window-scale low-pass would remove its shape too). The hole report''s `coarse_smoothing` says which was used.'
+              description: '`implicit`: one step tied to the signature window; `explicit`: the thesis'' curvature flow (`iterations` × `lambda`); `auto`: implicit where the surroundings'' relief has a pattern scale, explicit where it is broadband (a scan''s: a window-scale low-pass would remove its shape too); implicit when `signature.spacing` is set to other than 1. The hole report''s `coarse_smoothing` says which was used.'
             iterations:
               type: integer
               minimum: 0

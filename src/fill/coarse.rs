@@ -2,7 +2,8 @@
 //! smoothed so that only the low frequencies remain, then the fill is faired against the
 //! smoothed surroundings (not the bumpy ones).
 //!
-//! Two smoothers. `Implicit` (default): one bi-Laplacian solve over the whole domain D,
+//! Two smoothers (`auto`, the default, picks one per hole in relief_fill.rs: explicit for
+//! broadband relief, else implicit). `Implicit`: one bi-Laplacian solve over the whole domain D,
 //! `min Σ|Lc·x|²/A + (1/t)·Σ_region A·|x − O|²`, rim fixed, the fill's vertices free and without
 //! data: the region is low-passed with gain `1/(1 + t·κ⁴)` (a sphere's curvature is kept, relief
 //! at the window scale is damped to ≈5 %, `t` tied to the window) and the fill is the smooth

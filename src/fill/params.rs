@@ -73,7 +73,8 @@ impl<'de> Deserialize<'de> for HoleSelection {
 #[serde(rename_all = "lowercase")]
 pub enum SmoothingMethod {
     /// `implicit` where the surroundings' relief has a pattern scale, `explicit` where it is
-    /// broadband, as a scan's is ([`super::scale::ScaleEstimate::broadband`]): a low-pass at
+    /// broadband, as a scan's is ([`super::scale::ScaleEstimate::broadband`]; implicit when
+    /// `signature.spacing` is set to other than 1): a low-pass at
     /// the window's scale removes a scan's shape as well as its relief. Default: on 30 scored
     /// scan holes (bench/other_scans.py, cut_holes.py --scans, the public scans) the relief
     /// fills more than 0.1 above the smooth fill's drift_rms go from 4 to 1 and the mean

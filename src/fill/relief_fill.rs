@@ -110,9 +110,11 @@ pub fn relief_fill(
         .map_err(|e| e.to_string())
     };
     // `auto` smoothing starts implicit; broadband relief (a scan's) switches it to explicit.
-    let auto_smoothing = params.smoothing.method == SmoothingMethod::Auto;
+    // The estimate's thresholds hold for S at the default window: with another spacing set by
+    // hand, `auto` stays implicit.
+    let auto_smoothing = params.smoothing.method == SmoothingMethod::Auto && params.signature.spacing.is_none_or(|sp| sp == 1.0);
     let mut smoothing = params.smoothing.clone();
-    if auto_smoothing {
+    if smoothing.method == SmoothingMethod::Auto {
         smoothing.method = SmoothingMethod::Implicit;
     }
     let coarse = |dom: &Domain, edge: f64, spacing: f64, smoothing: &Smoothing| {
@@ -141,6 +143,9 @@ pub fn relief_fill(
         if auto_smoothing && estimate.broadband {
             // No pattern scale to separate: the window-scale low-pass would take the shape
             // with the relief (README, Decisions "Coarse smoothing of broadband relief").
+            if canceled() {
+                return Err("canceled".into());
+            }
             smoothing.method = SmoothingMethod::Explicit;
             s = coarse(&dom, edge, spacing, &smoothing)?;
         } else if params.signature.spacing.is_none() && estimate.spacing > 1.0 {

@@ -60,8 +60,9 @@ pub struct ScaleEstimate {
     pub spacing: f64,
     /// Relief without a pattern scale: it is there (RMS at least [`MIN_RELIEF_EDGES`]), but
     /// its correlation reaches past the knee (or never crosses zero) without a pattern's deep
-    /// lobe. Every scan hole measured is so (lags 5.9–9.0, lobes −0.06 to −0.18), no pattern
-    /// of the public scale is (lags 1.2–4.5).
+    /// lobe. All 33 scan holes measured are so (lags 5.1–13.9 or no crossing, lobes −0.05 to
+    /// −0.18; README, Decisions "Coarse smoothing of broadband relief"), none of 88 patterned
+    /// holes of the public scale is (lags 1.2–4.5).
     pub broadband: bool,
 }
 

@@ -88,36 +88,38 @@ pub fn triangulate_hole(
     // triangulated in both: one edge with four faces. A piece may not use an edge that an
     // earlier piece already holds (a piece's own boundary edges are no diagonals of it).
     let mut used: HashSet<(u32, u32)> = HashSet::new();
-    let mut solve = |ids: &[u32], normals: &[Option<Vec3>], all: &[Vec3], tris: &mut Vec<[u32; 3]>| {
-        let mut piece_forbidden;
-        let mut forbid = forbidden;
-        if !used.is_empty() {
-            let members: HashSet<u32> = ids.iter().copied().collect();
-            piece_forbidden = forbidden.clone();
-            piece_forbidden.extend(used.iter().filter(|&&(a, b)| members.contains(&a) && members.contains(&b)));
-            forbid = &piece_forbidden;
-        }
-        let first = tris.len();
-        liepa_dp(all, ids, normals, forbid, tris);
-        for t in &tris[first..] {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                used.insert((a.min(b), a.max(b)));
-            }
-        }
-    };
     while let Some((ids, normals)) = work.pop() {
         if canceled() {
             return None;
         }
-        if ids.len() <= params.max_dp_vertices.max(3) {
-            solve(&ids, &normals, &all, &mut out.triangles);
-            continue;
-        }
-        let Some((a, b, inserted)) = split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge) else {
+        let own;
+        let piece_forbidden = if used.is_empty() {
+            forbidden
+        } else {
+            let members: HashSet<u32> = ids.iter().copied().collect();
+            let mut f = forbidden.clone();
+            f.extend(used.iter().filter(|&&(a, b)| members.contains(&a) && members.contains(&b)));
+            own = f;
+            &own
+        };
+        let chord = if ids.len() <= params.max_dp_vertices.max(3) {
+            None
+        } else {
             // no chord both crosses the hole and shrinks the loop (e.g. a zero-width crack):
-            // solve this piece directly
-            solve(&ids, &normals, &all, &mut out.triangles);
+            // the piece is solved directly; so is one whose chord, with no point inserted on
+            // it, would be an edge an earlier piece holds
+            split_chord(&all, &ids, |v| vertex_normals.get(v as usize).copied(), forbidden, mean_edge)
+                .filter(|&(a, b, inserted)| inserted > 0 || !is_forbidden(piece_forbidden, ids[a], ids[b]))
+        };
+        let Some((a, b, inserted)) = chord else {
+            let first = out.triangles.len();
+            liepa_dp(&all, &ids, &normals, piece_forbidden, &mut out.triangles);
+            for t in &out.triangles[first..] {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    used.insert((a.min(b), a.max(b)));
+                }
+            }
             continue;
         };
         out.splits += 1;
@@ -412,8 +414,12 @@ mod tests {
             }
             for (&(a, b), &c) in &directed {
                 assert_eq!(c, 1, "loop {n}: edge ({a}, {b}) used {c} times in the same direction");
-                let step = (b as usize + n - a as usize) % n;
-                let on_loop = (a as usize) < n && (b as usize) < n && (step == 1 || step == n - 1);
+                let (i, j) = (a as usize, b as usize);
+                // (checked for both indices on the loop first: chord points lie beyond n)
+                let on_loop = i < n && j < n && {
+                    let step = (j + n - i) % n;
+                    step == 1 || step == n - 1
+                };
                 let inner = directed.contains_key(&(b, a));
                 assert!(
                     on_loop != inner,
