@@ -423,27 +423,10 @@ fn a_pattern_of_one_window_keeps_the_default_spacing() {
 #[test]
 fn auto_smoothing_is_explicit_for_broadband_relief_and_implicit_for_a_pattern() {
     use meshmend::fill::params::{Smoothing, SmoothingMethod};
-    let mut seed = 2024u64;
-    let mut next = move || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let bumps: Vec<(f64, f64, f64, f64)> = (0..40)
-        .map(|_| {
-            (
-                80.0 * next(),
-                80.0 * next(),
-                5.0 + 9.0 * next(),
-                if next() < 0.5 { -1.0 } else { 1.0 },
-            )
-        })
-        .collect();
+    let bumps = meshmend::mesh::generate::scattered_bumps(2024, 40, 80.0, 5.0, 14.0);
     let mut broadband = triangular_lattice(80.0, 80.0, 1.0);
     for p in &mut broadband.positions {
-        p.z = bumps
-            .iter()
-            .map(|&(cx, cy, w, a)| a * (-((p.x - cx).powi(2) + (p.y - cy).powi(2)) / (w * w)).exp())
-            .sum();
+        p.z = bumps(p.x, p.y);
     }
     let broadband = cut_hole(&broadband, Vec3::new(CENTER.0, CENTER.1, 0.0), HOLE_RADIUS);
     let (_t, pattern) = surface(domes);

@@ -254,28 +254,8 @@ mod tests {
     #[test]
     fn scattered_bumps_of_many_sizes_are_broadband() {
         // What a scan's surroundings look like against S: bumps and dents of 6–16 edges at
-        // irregular places, no common period (a fixed linear congruential sequence).
-        let mut seed = 12345u64;
-        let mut next = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let bumps: Vec<(f64, f64, f64, f64)> = (0..60)
-            .map(|_| {
-                (
-                    120.0 * next(),
-                    120.0 * next(),
-                    6.0 + 10.0 * next(),
-                    if next() < 0.5 { -1.0 } else { 1.0 },
-                )
-            })
-            .collect();
-        let (o, s, n) = plane(|x, y| {
-            bumps
-                .iter()
-                .map(|&(cx, cy, w, a)| a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (w * w)).exp())
-                .sum()
-        });
+        // irregular places, no common period.
+        let (o, s, n) = plane(crate::mesh::generate::scattered_bumps(12345, 60, 120.0, 6.0, 16.0));
         let e = estimate_spacing(&o, &s, &n, 1.0);
         assert_eq!(e.spacing, 1.0, "{e:?}");
         assert!(e.broadband, "{e:?}");

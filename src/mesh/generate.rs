@@ -170,3 +170,27 @@ pub fn compact(mesh: &Mesh, faces: Vec<[u32; 3]>) -> Mesh {
         vertex_props,
     }
 }
+
+/// A height field of `count` Gaussian bumps and dents (unit height, sign alternating at
+/// random) at random places in `[0, extent]²`, of widths in `[min_width, max_width]`: relief
+/// at many scales with no common period, as a scan's surroundings have. The places come from
+/// a fixed linear congruential sequence seeded with `seed`, so the field is reproducible.
+pub fn scattered_bumps(seed: u64, count: usize, extent: f64, min_width: f64, max_width: f64) -> impl Fn(f64, f64) -> f64 {
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let bumps: Vec<(f64, f64, f64, f64)> = (0..count)
+        .map(|_| {
+            let (x, y, w) = (extent * next(), extent * next(), min_width + (max_width - min_width) * next());
+            (x, y, w, if next() < 0.5 { -1.0 } else { 1.0 })
+        })
+        .collect();
+    move |x, y| {
+        bumps
+            .iter()
+            .map(|&(cx, cy, w, a)| a * (-((x - cx).powi(2) + (y - cy).powi(2)) / (w * w)).exp())
+            .sum()
+    }
+}
