@@ -29,12 +29,11 @@ pub fn implicit_strength(window_length: f64) -> f64 {
     19.0 / k.powi(4)
 }
 
-/// S positions for every vertex of the domain.
-pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -> Result<Vec<Vec3>, FairError> {
+/// S positions for every vertex of the domain. `region_topo`: the topology of the region's
+/// faces alone (`dom.faces[..dom.n_region_faces]`), which the caller also needs.
+pub fn coarse_surface(dom: &Domain, region_topo: &Topology, smoothing: &Smoothing, window_length: f64) -> Result<Vec<Vec3>, FairError> {
     let nr = dom.n_region;
-    let region_faces = &dom.faces[..dom.n_region_faces];
     let region_pos = &dom.positions[..nr];
-    let region_topo = Topology::build(nr, region_faces)?;
     let mut on_rim = vec![false; nr];
     for &v in &dom.rim {
         on_rim[v as usize] = true;
@@ -43,7 +42,7 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
     for &v in &dom.hole_loop {
         on_loop[v as usize] = true;
     }
-    let normals = vertex_normals(region_pos, &region_topo);
+    let normals = vertex_normals(region_pos, region_topo);
     let mut s: Vec<Vec3> = region_pos.to_vec();
     match smoothing.method {
         // `auto` is resolved by the caller (relief_fill.rs); unresolved, it is the implicit step.
@@ -70,7 +69,7 @@ pub fn coarse_surface(dom: &Domain, smoothing: &Smoothing, window_length: f64) -
             return Ok(all);
         }
         SmoothingMethod::Explicit => {
-            let (hw, _) = cotan_weights(region_pos, &region_topo);
+            let (hw, _) = cotan_weights(region_pos, region_topo);
             let lambda = smoothing.lambda;
             let m = dom.hole_loop.len();
             for _ in 0..smoothing.iterations {

@@ -78,7 +78,7 @@ pub enum SmoothingMethod {
     /// the window's scale removes a scan's shape as well as its relief. Default: on 30 scored
     /// scan holes (bench/other_scans.py, cut_holes.py --scans, the public scans) the relief
     /// fills more than 0.1 above the smooth fill's drift_rms go from 4 to 1 and the mean
-    /// drift_rms falls in each set; none of 88 patterned holes is broadband (README,
+    /// drift_rms falls in each set; none of 88 synthetic cases is broadband (README,
     /// Decisions "Coarse smoothing of broadband relief").
     #[default]
     Auto,

@@ -117,9 +117,9 @@ pub fn relief_fill(
     if smoothing.method == SmoothingMethod::Auto {
         smoothing.method = SmoothingMethod::Implicit;
     }
-    let coarse = |dom: &Domain, edge: f64, spacing: f64, smoothing: &Smoothing| {
+    let coarse = |dom: &Domain, region_topo: &Topology, edge: f64, spacing: f64, smoothing: &Smoothing| {
         let window = (params.signature.size - 1) as f64 * edge * spacing;
-        coarse_surface(dom, smoothing, window).map_err(|e| e.to_string())
+        coarse_surface(dom, region_topo, smoothing, window).map_err(|e| e.to_string())
     };
     let mut spacing = params.signature.spacing.unwrap_or(1.0);
     let (mut dom, mut warns) = region(spacing)?;
@@ -133,9 +133,10 @@ pub fn relief_fill(
     // default window; a clear period longer than the window spreads the samples, and the
     // region and S are built again at that scale (timed with the smoothing).
     let t = begin(Stage::Smooth)?;
-    let mut s = coarse(&dom, edge, spacing, &smoothing)?;
+    // The region's own topology (S's smoothing, the scale estimate and δO read it).
     let topology_of = |dom: &Domain| Topology::build(dom.n_region, &dom.faces[..dom.n_region_faces]).map_err(|e| e.to_string());
     let mut region_topo = topology_of(&dom)?;
+    let mut s = coarse(&dom, &region_topo, edge, spacing, &smoothing)?;
     if params.signature.spacing.is_none() || auto_smoothing {
         let nr = dom.n_region;
         let normals = vertex_normals(&s[..nr], &region_topo);
@@ -147,7 +148,7 @@ pub fn relief_fill(
                 return Err("canceled".into());
             }
             smoothing.method = SmoothingMethod::Explicit;
-            s = coarse(&dom, edge, spacing, &smoothing)?;
+            s = coarse(&dom, &region_topo, edge, spacing, &smoothing)?;
         } else if params.signature.spacing.is_none() && estimate.spacing > 1.0 {
             if canceled() {
                 return Err("canceled".into());
@@ -158,8 +159,8 @@ pub fn relief_fill(
                 Ok((wide, wide_warns)) => {
                     spacing = estimate.spacing;
                     (dom, warns) = (wide, wide_warns);
-                    s = coarse(&dom, edge, spacing, &smoothing)?;
                     region_topo = topology_of(&dom)?;
+                    s = coarse(&dom, &region_topo, edge, spacing, &smoothing)?;
                 }
                 Err(e) => warns.push(format!(
                     "the surroundings' relief asks for signature samples {:.2} mean edges apart, but no wider exemplar region fits ({e}); kept 1",

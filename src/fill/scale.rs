@@ -61,8 +61,9 @@ pub struct ScaleEstimate {
     /// Relief without a pattern scale: it is there (RMS at least [`MIN_RELIEF_EDGES`]), but
     /// its correlation reaches past the knee (or never crosses zero) without a pattern's deep
     /// lobe. All 33 scan holes measured are so (lags 5.1–13.9 or no crossing, lobes −0.05 to
-    /// −0.18; README, Decisions "Coarse smoothing of broadband relief"), none of 88 patterned
-    /// holes of the public scale is (lags 1.2–4.5).
+    /// −0.18; README, Decisions "Coarse smoothing of broadband relief"), none of 88 synthetic
+    /// cases is (lags 1.2–4.5 at the public scale; the coarser patterns past the knee have
+    /// lobes of −0.30 to −0.66).
     pub broadband: bool,
 }
 
