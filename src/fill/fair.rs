@@ -18,6 +18,9 @@ pub enum FairError {
     Solve(String),
     #[error("canceled")]
     Canceled,
+    /// The hole's patch cannot be built (a triangulation or a check of it failed).
+    #[error("{0}")]
+    Patch(String),
     #[error("fairing patch topology: {0}")]
     Topology(#[from] crate::mesh::topology::TopologyError),
 }

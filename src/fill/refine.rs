@@ -7,6 +7,8 @@
 //! and flip) and a work stack of edges to re-check, so refinement is linear in the output size
 //! rather than a hash map lookup per edge and full passes over all edges.
 
+use std::collections::HashSet;
+
 use crate::mesh::Vec3;
 
 const NONE: u32 = u32::MAX;
@@ -49,6 +51,9 @@ pub struct Patch {
     /// Local scale σ per vertex.
     pub sigma: Vec<f64>,
     pub triangles: Vec<[u32; 3]>,
+    /// Vertex pairs `(a, b)`, `a < b`, that no flip may join: loop vertices already joined by
+    /// an edge of the surrounding surface (a bridge), whose edge would get a third face.
+    pub forbidden: HashSet<(u32, u32)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -241,7 +246,7 @@ fn flip_until_delaunay(patch: &mut Patch, opp: &mut [u32], stack: &mut Vec<u32>)
         if n1.dot(&n_old) <= 0.0 || n2.dot(&n_old) <= 0.0 {
             continue;
         }
-        if is_neighbor(patch, opp, prev(h), d) {
+        if is_neighbor(patch, opp, prev(h), d) || patch.forbidden.contains(&(c.min(d), c.max(d))) {
             continue;
         }
         let (o_bc, o_ca) = (opp[next(h) as usize], opp[prev(h) as usize]);
@@ -254,5 +259,44 @@ fn flip_until_delaunay(patch: &mut Patch, opp: &mut [u32], stack: &mut Vec<u32>)
         link(opp, 3 * gf, o_db);
         link(opp, 3 * gf + 1, o_bc);
         stack.extend_from_slice(&[3 * f, 3 * f + 2, 3 * gf, 3 * gf + 1]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn has_edge(tris: &[[u32; 3]], a: u32, b: u32) -> bool {
+        tris.iter()
+            .any(|t| (0..3).any(|k| (t[k], t[(k + 1) % 3]) == (a, b) || (t[k], t[(k + 1) % 3]) == (b, a)))
+    }
+
+    /// A long thin quad cut along its long diagonal: the Delaunay flip takes the short one,
+    /// unless that pair is a bridge (an edge of the surface outside the patch).
+    #[test]
+    fn no_flip_joins_a_forbidden_pair() {
+        let positions = vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(5.0, -0.5, 0.0),
+            Vec3::new(10.0, 0.0, 0.0),
+            Vec3::new(5.0, 0.5, 0.0),
+        ];
+        let params = RefineParams {
+            delaunay_input: true,
+            max_rounds: 0,
+            ..RefineParams::default()
+        };
+        let make = |forbidden: HashSet<(u32, u32)>| Patch {
+            positions: positions.clone(),
+            sigma: vec![100.0; 4],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            forbidden,
+        };
+        let mut free = make(HashSet::new());
+        refine_patch(&mut free, &params, &|| false).unwrap();
+        assert!(has_edge(&free.triangles, 1, 3) && !has_edge(&free.triangles, 0, 2));
+        let mut kept = make([(1, 3)].into_iter().collect());
+        refine_patch(&mut kept, &params, &|| false).unwrap();
+        assert!(has_edge(&kept.triangles, 0, 2) && !has_edge(&kept.triangles, 1, 3));
     }
 }

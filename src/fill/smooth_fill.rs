@@ -134,6 +134,18 @@ pub fn smooth_fill(
     if tri.splits > 0 {
         warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }
+    if tri.folded_fans > 0 {
+        return Err(FairError::Patch(format!(
+            "no triangulation of the loop avoids the surface edges that bridge it, and a fan around an inserted centre folds ({} piece(s))",
+            tri.folded_fans
+        )));
+    }
+    if tri.fans > 0 {
+        warnings.push(format!(
+            "{} piece(s) of the loop filled around an inserted centre: every triangulation of their vertices uses a bridge",
+            tri.fans
+        ));
+    }
     times.push(StageTime {
         stage: Stage::Triangulate.name(),
         seconds: t0.elapsed().as_secs_f64(),
@@ -152,10 +164,11 @@ pub fn smooth_fill(
         positions: patch_positions,
         sigma,
         triangles: tri.triangles,
+        forbidden,
     };
     refine_patch(&mut patch, &params.refine, canceled).map_err(|e| match e {
         RefineError::Canceled => FairError::Canceled,
-        RefineError::Patch(e) => FairError::Solve(e),
+        RefineError::Patch(e) => FairError::Patch(e),
     })?;
     if canceled() {
         return Err(FairError::Canceled);

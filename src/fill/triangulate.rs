@@ -47,7 +47,7 @@ fn hermite_chord_point(pa: Vec3, pb: Vec3, na: Vec3, nb: Vec3, t: f64) -> Vec3 {
 }
 
 /// A triangulated hole. Vertex indices `< n` are the loop's (in loop order), indices `≥ n`
-/// are `extra_points[i − n]` inserted on splitting chords.
+/// are `extra_points[i − n]`, inserted on splitting chords or at the centre of a fan.
 #[derive(Clone, Debug, Default)]
 pub struct Triangulation {
     pub extra_points: Vec<Vec3>,
@@ -55,6 +55,11 @@ pub struct Triangulation {
     pub triangles: Vec<[u32; 3]>,
     /// Chords used to split a long loop.
     pub splits: usize,
+    /// Pieces that only a fan from an inserted centre could triangulate without a bridge.
+    pub fans: usize,
+    /// Of those, fans with a triangle turned against the piece (a centre that does not see
+    /// every edge of a far-from-convex piece).
+    pub folded_fans: usize,
 }
 
 /// Triangulates the loop `points` (surface on the left of the walk `points[i] → points[i+1]`).
@@ -113,7 +118,30 @@ pub fn triangulate_hole(
         };
         let Some((a, b, inserted)) = chord else {
             let first = out.triangles.len();
-            liepa_dp(&all, &ids, &normals, piece_forbidden, &mut out.triangles);
+            if !liepa_dp(&all, &ids, &normals, piece_forbidden, &mut out.triangles) {
+                // Every triangulation of the piece's own vertices uses a bridge or an edge an
+                // earlier piece holds (both diagonals of a quad are surface edges, around a
+                // handle): a fan from a point inserted at the mean of its vertices needs no
+                // diagonal at all. In a piece that is far from convex that point may not see
+                // every edge; such a fan folds, and is counted.
+                out.triangles.truncate(first);
+                let c = ids.iter().map(|&v| all[v as usize]).sum::<Vec3>() / ids.len() as f64;
+                all.push(c);
+                let c = (all.len() - 1) as u32;
+                let m = ids.len();
+                out.triangles.extend((0..m).map(|i| [ids[(i + 1) % m], ids[i], c]));
+                out.fans += 1;
+                // Newell's normal of the piece; the fan's triangles run against the loop.
+                let p = |i: usize| all[ids[i % m] as usize];
+                let piece_normal: Vec3 = (0..m).map(|i| p(i).cross(&p(i + 1))).sum();
+                let folds = out.triangles[first..].iter().any(|t| {
+                    let [a, b, q] = t.map(|v| all[v as usize]);
+                    (b - a).cross(&(q - a)).dot(&piece_normal) >= 0.0
+                });
+                if folds {
+                    out.folded_fans += 1;
+                }
+            }
             for t in &out.triangles[first..] {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
@@ -259,11 +287,11 @@ fn is_forbidden(forbidden: &HashSet<(u32, u32)>, a: u32, b: u32) -> bool {
 }
 
 /// Liepa's dynamic program on the polygon `ids` (sub-loop of `all`), appending triangles.
-fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &HashSet<(u32, u32)>, tris: &mut Vec<[u32; 3]>) {
+fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &HashSet<(u32, u32)>, tris: &mut Vec<[u32; 3]>) -> bool {
     let n = ids.len();
     if n == 3 {
         tris.push([ids[2], ids[1], ids[0]]);
-        return;
+        return true;
     }
     let p = |i: usize| all[ids[i] as usize];
     let idx = |i: usize, k: usize| i * n + k;
@@ -330,6 +358,11 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &Has
             tri_normal[idx(i, k)] = best_n;
         }
     }
+    // A forbidden diagonal costs ∞, which a triangulation without one never reaches (a
+    // degenerate triangle costs 2).
+    if cost[idx(0, n - 1)].angle == f64::INFINITY {
+        return false;
+    }
     // Unwind the choices.
     let mut stack = vec![(0usize, n - 1)];
     while let Some((i, k)) = stack.pop() {
@@ -341,6 +374,7 @@ fn liepa_dp(all: &[Vec3], ids: &[u32], normals: &[Option<Vec3>], forbidden: &Has
         stack.push((i, m));
         stack.push((m, k));
     }
+    true
 }
 
 #[cfg(test)]
@@ -433,15 +467,20 @@ mod tests {
         }
     }
 
-    #[test]
-    fn forbidden_diagonal_is_never_used() {
+    /// A flat quad (not a square: one diagonal is the better) and its normals.
+    fn quad() -> ([Vec3; 4], [Vec3; 4]) {
         let pts = [
             Vec3::new(0.0, 0.0, 0.0),
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(1.2, 1.0, 0.0),
             Vec3::new(0.0, 1.0, 0.0),
         ];
-        let up = [Vec3::z(); 4];
+        (pts, [Vec3::z(); 4])
+    }
+
+    #[test]
+    fn forbidden_diagonal_is_never_used() {
+        let (pts, up) = quad();
         let free = triangulate_hole(&pts, &up, &up, &HashSet::new(), &TriangulateParams::default(), &|| false).unwrap();
         assert_eq!(free.triangles.len(), 2);
         let used = diagonal(&free.triangles);
@@ -450,5 +489,46 @@ mod tests {
         let other = diagonal(&constrained.triangles);
         assert_ne!(other, used);
         assert!(other == (0, 2) || other == (1, 3));
+    }
+
+    /// A quad both of whose diagonals are surface edges (a loop around a handle): no
+    /// triangulation of its own vertices avoids them, a fan from the mean of its vertices does.
+    #[test]
+    fn a_quad_whose_diagonals_are_both_bridges_is_filled_around_its_centre() {
+        let (pts, up) = quad();
+        let forbidden: HashSet<(u32, u32)> = [(0, 2), (1, 3)].into_iter().collect();
+        let t = triangulate_hole(&pts, &up, &up, &forbidden, &TriangulateParams::default(), &|| false).unwrap();
+        assert_eq!((t.fans, t.extra_points.len(), t.triangles.len()), (1, 1, 4));
+        assert!((t.extra_points[0] - pts.iter().sum::<Vec3>() / 4.0).norm() < 1e-12);
+        for tri in &t.triangles {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                assert!(!forbidden.contains(&(a.min(b), a.max(b))), "bridge ({a}, {b}) used");
+            }
+        }
+        // each loop edge once, against the loop's direction (the surface's side)
+        for i in 0..4u32 {
+            let (a, b) = (i, (i + 1) % 4);
+            let uses = t
+                .triangles
+                .iter()
+                .filter(|tr| (0..3).any(|k| tr[k] == b && tr[(k + 1) % 3] == a))
+                .count();
+            assert_eq!(uses, 1, "loop edge {a} → {b}");
+        }
+        assert_eq!(t.folded_fans, 0);
+        // with one diagonal free, the dynamic program takes it and inserts nothing
+        let one: HashSet<(u32, u32)> = [(0, 2)].into_iter().collect();
+        let t = triangulate_hole(&pts, &up, &up, &one, &TriangulateParams::default(), &|| false).unwrap();
+        assert_eq!((t.fans, t.extra_points.len(), diagonal(&t.triangles)), (0, 0, (1, 3)));
+        // a dart: the mean of its vertices lies in its notch, outside it, and the fan folds
+        let dart = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(3.0, 1.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(2.5, 1.0, 0.0),
+        ];
+        let t = triangulate_hole(&dart, &up, &up, &forbidden, &TriangulateParams::default(), &|| false).unwrap();
+        assert_eq!((t.fans, t.folded_fans), (1, 1));
     }
 }
