@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
 use fair::FairError;
-use smooth_fill::{Continuity, HolePatch, SmoothFillParams, smooth_fill};
+use smooth_fill::{Continuity, HolePatch, SmoothFillParams, rim_folds, smooth_fill};
 
 use crate::mesh::Mesh;
 use crate::mesh::holes::BoundaryLoop;
@@ -296,6 +296,12 @@ fn fill(
                             .push(format!("relief not synthesized ({reason}); this hole has the smooth fill"));
                     }
                 }
+            }
+            let (folds, worst) = rim_folds(&mesh.positions, topo, &l.half_edges, &patch);
+            if folds > 0 {
+                patch.warnings.push(format!(
+                    "the fill folds back against the surface at {folds} rim edge(s) (up to {worst:.0}°): the hole likely cuts across a feature only a few edges thick"
+                ));
             }
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             ctl.progress(Stage::CoarseFill, k as f64 / total as f64);

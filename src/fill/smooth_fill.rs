@@ -72,6 +72,57 @@ pub(crate) fn face_unit_normal(positions: &[Vec3], face: [u32; 3]) -> Vec3 {
     if l > 0.0 { n / l } else { Vec3::zeros() }
 }
 
+/// Dihedral angle (degrees) across a rim edge above which the patch folds back against the
+/// surface instead of continuing it. No fill of the public cases, of `bench/cut_holes.py`'s or
+/// of `bench/other_scans.py`'s holes reaches 105° (both modes) except one that cuts off the
+/// tip of the bunny's ear: a loop that runs around a feature one or two edges thick, where the
+/// fill meets the surface at up to 176°.
+pub const FOLD_DEGREES: f64 = 120.0;
+
+/// The rim edges where `patch` folds back against the surface (dihedral angle between the
+/// original face and the patch face across a loop edge above [`FOLD_DEGREES`]), and the largest
+/// rim dihedral angle in degrees. `loop_half_edges` are the loop's boundary half-edges of `topo`
+/// (their faces are the original ones, on `positions`).
+pub fn rim_folds(positions: &[Vec3], topo: &Topology, loop_half_edges: &[u32], patch: &HolePatch) -> (usize, f64) {
+    let faces = topo.faces();
+    let at = |v: u32| {
+        if v < patch.base {
+            positions[v as usize]
+        } else {
+            patch.new_positions[(v - patch.base) as usize]
+        }
+    };
+    // The patch face on each directed edge between two original vertices (the loop's edges
+    // among them, run against the loop).
+    let mut patch_face = std::collections::HashMap::new();
+    for f in &patch.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if a < patch.base && b < patch.base {
+                patch_face.insert((a, b), *f);
+            }
+        }
+    }
+    let (mut folds, mut worst) = (0, 0.0f64);
+    for &h in loop_half_edges {
+        let (a, b) = (topo.from(h), topo.to(h));
+        let Some(pf) = patch_face.get(&(b, a)) else { continue };
+        let n_orig = face_unit_normal(positions, faces[topo.face_of(h) as usize]);
+        let [p, q, r] = pf.map(at);
+        let n_patch = {
+            let n = (q - p).cross(&(r - p));
+            let l = n.norm();
+            if l > 0.0 { n / l } else { continue }
+        };
+        let angle = n_orig.dot(&n_patch).clamp(-1.0, 1.0).acos().to_degrees();
+        worst = worst.max(angle);
+        if angle > FOLD_DEGREES {
+            folds += 1;
+        }
+    }
+    (folds, worst)
+}
+
 /// Fills the loop `loop_vertices` (with its boundary half-edges `loop_half_edges`, surface on
 /// the left) of the mesh `(positions, topo)` smoothly.
 pub fn smooth_fill(
@@ -246,4 +297,53 @@ pub fn smooth_fill(
         stage_times: times,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{HolePatch, rim_folds};
+    use crate::mesh::Vec3;
+    use crate::mesh::generate::square_grid;
+    use crate::mesh::holes::boundary_loops;
+    use crate::mesh::topology::Topology;
+
+    /// A flat 8 × 8 grid without the 2 × 2 square of cells at its centre, closed by a fan: flat
+    /// from the hole's centre, folded back under the surface on one side from a centre far
+    /// outside the hole.
+    #[test]
+    fn a_fan_from_outside_the_hole_folds_back_on_one_side() {
+        let mut mesh = square_grid(8, 8, 1.0);
+        let inside = |f: &[u32; 3], pos: &[Vec3]| {
+            let c = f.iter().map(|&v| pos[v as usize]).sum::<Vec3>() / 3.0;
+            (c.x - 4.0).abs() < 1.0 && (c.y - 4.0).abs() < 1.0
+        };
+        let pos = mesh.positions.clone();
+        mesh.faces.retain(|f| !inside(f, &pos));
+        let topo = Topology::build(mesh.positions.len(), &mesh.faces).unwrap();
+        let hole = boundary_loops(&mesh, &topo)
+            .into_iter()
+            .find(|l| {
+                l.vertices
+                    .iter()
+                    .all(|&v| (pos[v as usize] - Vec3::new(4.0, 4.0, 0.0)).norm() < 2.0)
+            })
+            .expect("the inner loop");
+        let base = mesh.positions.len() as u32;
+        let n = hole.vertices.len();
+        let fan = |centre: Vec3| HolePatch {
+            base,
+            new_positions: vec![centre],
+            // against the loop's direction: the patch lies on the hole's side of each edge
+            faces: (0..n).map(|i| [hole.vertices[(i + 1) % n], hole.vertices[i], base]).collect(),
+            ..HolePatch::default()
+        };
+        let (folds, worst) = rim_folds(&mesh.positions, &topo, &hole.half_edges, &fan(Vec3::new(4.0, 4.0, 0.0)));
+        assert_eq!(folds, 0);
+        assert!(worst < 1e-9, "a flat fan: {worst}°");
+        // from x = 9, just under the surface: the faces on the loop's x = 5 side run back under
+        // the original faces beyond it, those on the far side continue the surface
+        let (folds, worst) = rim_folds(&mesh.positions, &topo, &hole.half_edges, &fan(Vec3::new(9.0, 4.0, -0.3)));
+        assert_eq!(folds, 2, "the two edges of the side x = 5 fold (largest {worst:.0}°)");
+        assert!(worst > 170.0, "{worst}°");
+    }
 }
