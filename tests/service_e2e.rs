@@ -990,6 +990,38 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
     assert_eq!(again.json()["id"], id.as_str());
     assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
     assert_eq!(again.header("location").unwrap(), format!("/v1/jobs/{id}"));
+    // The retry is compared on the params as sent, whatever their key order and spacing (not
+    // on the resolved params, which a deploy's new defaults would change).
+    let spelled = portal
+        .submit_with(
+            body.clone(),
+            "s2.ply",
+            Some(r#"{"seam_repair":true, "mode":"smooth"}"#),
+            &[("idempotency-key", "k-2")],
+        )
+        .await;
+    assert_eq!(spelled.status, 202);
+    let respelled = portal
+        .submit_with(
+            body.clone(),
+            "s2.ply",
+            Some("{\n  \"mode\": \"smooth\",\n  \"seam_repair\": true\n}"),
+            &[("idempotency-key", "k-2")],
+        )
+        .await;
+    assert_eq!(respelled.status, 202, "{}", String::from_utf8_lossy(&respelled.body));
+    assert_eq!(respelled.json()["id"], spelled.json()["id"]);
+    assert_eq!(respelled.header("idempotent-replayed").as_deref(), Some("true"));
+    // ... and only on them: an explicit default is another request, though it resolves alike.
+    portal
+        .submit_with(
+            body.clone(),
+            "s2.ply",
+            Some(r#"{"seam_repair":true, "mode":"smooth", "fairing_continuity": 1}"#),
+            &[("idempotency-key", "k-2")],
+        )
+        .await
+        .assert_problem(422, "idempotency-key-reused");
     // Different params (or mesh) under the same key: 422.
     let p = portal
         .submit_with(
@@ -1018,8 +1050,8 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
         .assert_problem(400, "bad-request");
     assert_eq!(
         portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(),
-        1,
-        "one job for the portal"
+        2,
+        "two jobs for the portal (one per key)"
     );
     let j = portal.wait_terminal(&id).await;
     assert_eq!(j["state"], "succeeded", "{j:#}");

@@ -275,6 +275,21 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// `v` with every object's keys in sorted order (whatever order `serde_json`'s maps keep), so
+/// that two spellings of the same JSON serialize alike.
+fn sorted_json(v: serde_json::Value) -> serde_json::Value {
+    use serde_json::Value;
+    match v {
+        Value::Object(m) => {
+            let mut entries: Vec<(String, Value)> = m.into_iter().collect();
+            entries.sort_by(|a, b| a.0.cmp(&b.0));
+            Value::Object(entries.into_iter().map(|(k, v)| (k, sorted_json(v))).collect())
+        }
+        Value::Array(a) => Value::Array(a.into_iter().map(sorted_json).collect()),
+        other => other,
+    }
+}
+
 // ---- submit ---------------------------------------------------------------------------
 
 /// Removes a scratch file on drop unless disarmed.
@@ -378,6 +393,10 @@ async fn submit_inner(
     }
 
     let mut params: Option<FillParams> = None;
+    // The `params` part as submitted, canonical (keys sorted, no whitespace): what a retried
+    // Idempotency-Key is compared on, so that a deploy that adds a parameter or changes a
+    // default does not turn a retry into "different params".
+    let mut params_submitted = String::from("{}");
     let mut mesh: Option<(Scratch, Option<String>, u64)> = None;
     // Fingerprint of the mesh bytes, for a retried Idempotency-Key (only computed with one).
     let mut mesh_hash = idem.as_ref().map(|_| {
@@ -414,7 +433,12 @@ async fn submit_inner(
                 let p = if text.trim().is_empty() {
                     FillParams::default()
                 } else {
-                    FillParams::from_json(text).map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?
+                    let p =
+                        FillParams::from_json(text).map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?;
+                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(text) {
+                        params_submitted = sorted_json(v).to_string();
+                    }
+                    p
                 };
                 params = Some(p);
             }
@@ -501,7 +525,7 @@ async fn submit_inner(
     let fingerprint = mesh_hash.map(|h| {
         use sha2::Digest;
         let mesh = hex(&h.finalize());
-        let p = hex(&sha2::Sha256::digest(params_json.as_bytes()));
+        let p = hex(&sha2::Sha256::digest(params_submitted.as_bytes()));
         hex(&sha2::Sha256::digest(format!("params:{p}\nmesh:{mesh}").as_bytes()))
     });
     let id = uuid::Uuid::now_v7().to_string();
