@@ -45,12 +45,18 @@ def edge_graph(V, F):
     return G, float(w.mean()), len(E)
 
 
-def euler_of(F):
-    """V - E + F of a face set (1 for a topological disk)."""
+def is_disk(F):
+    """Whether a face set is a topological disk: V - E + F = 1 and one simple boundary loop
+    (every boundary vertex on exactly two boundary edges; two disks sharing a vertex, a
+    bowtie, also have V - E + F = 1)."""
     if len(F) == 0:
-        return 0
-    E = np.unique(np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
-    return len(np.unique(F)) - len(E) + len(F)
+        return False
+    E_all = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    E, count = np.unique(E_all, axis=0, return_counts=True)
+    if len(np.unique(F)) - len(E) + len(F) != 1:
+        return False
+    _, per_vertex = np.unique(E[count == 1].ravel(), return_counts=True)
+    return bool(np.all(per_vertex == 2))
 
 
 def main():
@@ -81,7 +87,7 @@ def main():
             d = dijkstra(G, indices=ci, limit=1.5 * r)
             gone = d < r
             rm = np.any(gone[F], axis=1)
-            if euler_of(F[rm]) != 1:
+            if not is_disk(F[rm]):
                 continue
             F2 = F[~rm]
             used = np.zeros(len(V), bool)
