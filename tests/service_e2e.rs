@@ -1012,6 +1012,15 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
     assert_eq!(respelled.status, 202, "{}", String::from_utf8_lossy(&respelled.body));
     assert_eq!(respelled.json()["id"], spelled.json()["id"]);
     assert_eq!(respelled.header("idempotent-replayed").as_deref(), Some("true"));
+    // No params part, an empty one and `{}` are the same request.
+    let k3 = [("idempotency-key", "k-3")];
+    let bare = portal.submit_with(body.clone(), "s3.ply", None, &k3).await;
+    assert_eq!(bare.status, 202, "{}", String::from_utf8_lossy(&bare.body));
+    for p in [" \n", "{}", "{ }"] {
+        let again = portal.submit_with(body.clone(), "s3.ply", Some(p), &k3).await;
+        assert_eq!(again.status, 202, "params {p:?}: {}", String::from_utf8_lossy(&again.body));
+        assert_eq!(again.json()["id"], bare.json()["id"], "params {p:?}");
+    }
     // ... and only on them: an explicit default is another request, though it resolves alike.
     portal
         .submit_with(
@@ -1050,8 +1059,8 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
         .assert_problem(400, "bad-request");
     assert_eq!(
         portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(),
-        2,
-        "two jobs for the portal (one per key)"
+        3,
+        "three jobs for the portal (one per key)"
     );
     let j = portal.wait_terminal(&id).await;
     assert_eq!(j["state"], "succeeded", "{j:#}");

@@ -187,13 +187,13 @@ pub fn smooth_fill(
     }
     if tri.folded_fans > 0 {
         return Err(FairError::Patch(format!(
-            "no triangulation of the loop avoids the surface edges that bridge it, and a fan around an inserted centre folds ({} piece(s))",
+            "no triangulation of the loop avoids the surface edges that bridge it (or edges its other pieces hold), and a fan around an inserted centre folds ({} piece(s))",
             tri.folded_fans
         )));
     }
     if tri.fans > 0 {
         warnings.push(format!(
-            "{} piece(s) of the loop filled around an inserted centre: every triangulation of their vertices uses a bridge",
+            "{} piece(s) of the loop filled around an inserted centre: every triangulation of their vertices uses a bridge (or an edge another piece holds)",
             tri.fans
         ));
     }

@@ -55,7 +55,8 @@ pub struct Triangulation {
     pub triangles: Vec<[u32; 3]>,
     /// Chords used to split a long loop.
     pub splits: usize,
-    /// Pieces that only a fan from an inserted centre could triangulate without a bridge.
+    /// Pieces that only a fan from an inserted centre could triangulate without a bridge or an
+    /// edge an earlier piece holds.
     pub fans: usize,
     /// Of those, fans with a triangle turned against the piece (a centre that does not see
     /// every edge of a far-from-convex piece).
@@ -131,8 +132,10 @@ pub fn triangulate_hole(
                 let m = ids.len();
                 out.triangles.extend((0..m).map(|i| [ids[(i + 1) % m], ids[i], c]));
                 out.fans += 1;
-                // Newell's normal of the piece; the fan's triangles run against the loop.
-                let p = |i: usize| all[ids[i % m] as usize];
+                // Newell's normal of the piece, about the centre (absolute coordinates far from
+                // the origin would cancel); the fan's triangles run against the loop.
+                let centre = all[c as usize];
+                let p = |i: usize| all[ids[i % m] as usize] - centre;
                 let piece_normal: Vec3 = (0..m).map(|i| p(i).cross(&p(i + 1))).sum();
                 let folds = out.triangles[first..].iter().any(|t| {
                     let [a, b, q] = t.map(|v| all[v as usize]);

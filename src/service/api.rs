@@ -435,9 +435,11 @@ async fn submit_inner(
                 } else {
                     let p =
                         FillParams::from_json(text).map_err(|e| Problem::new(Kind::InvalidParams, e.to_string()).with_field(e.field))?;
-                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(text) {
-                        params_submitted = sorted_json(v).to_string();
-                    }
+                    // valid params are valid JSON: this parse does not fail, and is not ignored
+                    let v = serde_json::from_str::<serde_json::Value>(text).map_err(|e| {
+                        Problem::new(Kind::InvalidParams, format!("the `params` part is not JSON: {e}")).with_field("params")
+                    })?;
+                    params_submitted = sorted_json(v).to_string();
                     p
                 };
                 params = Some(p);
@@ -522,12 +524,20 @@ async fn submit_inner(
     })??;
 
     let params_json = serde_json::to_string(&params).unwrap_or_else(|_| "{}".into());
-    let fingerprint = mesh_hash.map(|h| {
-        use sha2::Digest;
-        let mesh = hex(&h.finalize());
-        let p = hex(&sha2::Sha256::digest(params_submitted.as_bytes()));
-        hex(&sha2::Sha256::digest(format!("params:{p}\nmesh:{mesh}").as_bytes()))
-    });
+    // The fingerprint, and the one jobs stored before params were compared as sent carry
+    // (their resolved params), which a retry of such a job is still recognized by.
+    let (fingerprint, legacy_fingerprint) = match mesh_hash {
+        Some(h) => {
+            use sha2::Digest;
+            let mesh = hex(&h.finalize());
+            let of = |params: &str| {
+                let p = hex(&sha2::Sha256::digest(params.as_bytes()));
+                hex(&sha2::Sha256::digest(format!("params:{p}\nmesh:{mesh}").as_bytes()))
+            };
+            (Some(of(&params_submitted)), Some(of(&params_json)))
+        }
+        None => (None, None),
+    };
     let id = uuid::Uuid::now_v7().to_string();
     let ext = meshes::format_name(format);
     let key = blobs::input_key(&id, ext);
@@ -571,7 +581,7 @@ async fn submit_inner(
             // A retry of a request already accepted: answer with the first job, if it is the
             // same request (draft-ietf-httpapi-idempotency-key-header: 422 otherwise).
             let _ = st.blobs.delete_prefix(&blobs::job_prefix(&id)).await;
-            if first.request_fingerprint != fingerprint {
+            if first.request_fingerprint != fingerprint && first.request_fingerprint != legacy_fingerprint {
                 return Err(Problem::new(
                     Kind::IdempotencyKeyReused,
                     format!(
