@@ -301,11 +301,85 @@ pub fn smooth_fill(
 
 #[cfg(test)]
 mod tests {
-    use super::{HolePatch, rim_folds};
-    use crate::mesh::Vec3;
+    use super::{HolePatch, SmoothFillParams, rim_folds, smooth_fill};
     use crate::mesh::generate::square_grid;
     use crate::mesh::holes::boundary_loops;
     use crate::mesh::topology::Topology;
+    use crate::mesh::{Mesh, Vec3};
+
+    /// The seven-vertex torus (the triangular lattice with labels x + 3y mod 7: every two
+    /// vertices are joined by an edge) without vertex 0's star: a hexagonal hole every diagonal
+    /// of which is a surface edge, as at a handle, so every triangulation of its vertices needs
+    /// a bridge. The loop is laid out as a planar regular hexagon (the other faces, all chords
+    /// of it, overlap; the fill reads only the loop and its faces' orientation). The whole smooth
+    /// fill closes it around an inserted centre, says so, and uses no bridge.
+    #[test]
+    fn a_hole_whose_every_diagonal_is_a_surface_edge_is_closed_around_an_inserted_centre() {
+        let torus: Vec<[u32; 3]> = (0..7u32)
+            .flat_map(|i| [[i, (i + 1) % 7, (i + 3) % 7], [i, (i + 3) % 7, (i + 2) % 7]])
+            .collect();
+        let closed_torus = Topology::build(7, &torus).expect("a closed oriented manifold");
+        assert!((0..closed_torus.half_edge_count() as u32).all(|h| !closed_torus.is_boundary_he(h)));
+        let faces: Vec<[u32; 3]> = torus.iter().copied().filter(|f| !f.contains(&0)).collect();
+        let topo = Topology::build(7, &faces).unwrap();
+        let ring = boundary_loops(&Mesh::new(vec![Vec3::zeros(); 7], faces.clone()), &topo);
+        assert_eq!(ring.len(), 1);
+        // clockwise seen from +z: the surface lies to the left of the walk, outside the hexagon
+        let mut positions = vec![Vec3::zeros(); 7];
+        for (k, &v) in ring[0].vertices.iter().enumerate() {
+            let a = -(k as f64) * std::f64::consts::TAU / 6.0;
+            positions[v as usize] = Vec3::new(a.cos(), a.sin(), 0.0);
+        }
+        let mesh = Mesh::new(positions, faces);
+        let hole = &boundary_loops(&mesh, &topo)[0];
+        assert_eq!(hole.vertices.len(), 6);
+        let edges: std::collections::HashSet<(u32, u32)> = mesh
+            .faces
+            .iter()
+            .flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]))))
+            .collect();
+        assert_eq!(edges.len(), 15, "the six vertices are all joined: 6 loop edges and 9 bridges");
+
+        let patch = smooth_fill(
+            &mesh.positions,
+            &topo,
+            &hole.vertices,
+            &hole.half_edges,
+            &SmoothFillParams::default(),
+            &|| false,
+            &|_| {},
+        )
+        .expect("the hole is filled");
+        assert!(
+            patch.warnings.iter().any(|w| w.contains("around an inserted centre")),
+            "{:?}",
+            patch.warnings
+        );
+        assert!(!patch.new_positions.is_empty());
+        assert!(patch.new_positions.iter().all(|p| p.iter().all(|c| c.is_finite())));
+        // no patch triangle joins two original vertices by anything but a loop edge
+        let loop_edges: std::collections::HashSet<(u32, u32)> = hole
+            .half_edges
+            .iter()
+            .map(|&h| (topo.from(h).min(topo.to(h)), topo.from(h).max(topo.to(h))))
+            .collect();
+        for f in &patch.faces {
+            for k in 0..3 {
+                let (a, b) = (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]));
+                if b < patch.base {
+                    assert!(loop_edges.contains(&(a, b)), "bridge ({a}, {b}) used in {f:?}");
+                }
+            }
+        }
+        // the torus is closed again: an oriented manifold without boundary
+        let n = patch.base as usize + patch.new_positions.len();
+        let closed: Vec<[u32; 3]> = mesh.faces.iter().chain(&patch.faces).copied().collect();
+        let whole = Topology::build(n, &closed).expect("a manifold");
+        assert!(
+            (0..whole.half_edge_count() as u32).all(|h| !whole.is_boundary_he(h)),
+            "no boundary left"
+        );
+    }
 
     /// A flat 8 × 8 grid without the 2 × 2 square of cells at its centre, closed by a fan: flat
     /// from the hole's centre, folded back under the surface on one side from a centre far
