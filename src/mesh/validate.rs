@@ -6,7 +6,8 @@
 //! face (in either orientation); zero-area faces with three distinct
 //! vertices are kept and counted (the geometry guards against them); inconsistent orientation
 //! is repaired by flipping faces, with a warning; non-manifold edges, bow-tie vertices and
-//! non-orientable surfaces are errors; an empty mesh is an error.
+//! non-orientable surfaces are errors; an empty mesh, or one whose every face has zero area, is
+//! an error.
 
 use super::Mesh;
 use super::topology::{Topology, TopologyError, orient_faces};
@@ -21,6 +22,10 @@ pub enum MeshError {
         "vertex {vertex} has a coordinate of magnitude {value:e}, beyond {MAX_COORDINATE:e}: squared lengths and areas would overflow; rescale the mesh"
     )]
     CoordinateTooLarge { vertex: usize, value: f64 },
+    #[error(
+        "every face has zero area (the vertices coincide or lie on one line, or the mesh is too small to measure in double precision): there is no surface to fill"
+    )]
+    NoArea,
     #[error(transparent)]
     Topology(#[from] TopologyError),
 }
@@ -90,6 +95,10 @@ pub fn prepare(mut mesh: Mesh) -> Result<Prepared, MeshError> {
         let l2 = mesh.face_normal_scaled(f).norm_squared();
         zero_area += (l2 == 0.0) as usize;
         area += 0.5 * l2.sqrt();
+    }
+    if zero_area == mesh.faces.len() {
+        // nothing to measure a hole against, nor to continue
+        return Err(MeshError::NoArea);
     }
     if zero_area > 0 {
         warnings.push(format!("{zero_area} face(s) have zero area (kept)"));
@@ -187,6 +196,28 @@ mod tests {
             }
         }
         Mesh::new(positions, faces)
+    }
+
+    #[test]
+    fn a_mesh_without_area_is_an_error_and_a_few_flat_faces_are_kept() {
+        let clean = grid(3);
+        let mut collapsed = clean.clone();
+        collapsed.positions.iter_mut().for_each(|p| *p = Vec3::new(1.0, 2.0, 3.0));
+        assert_eq!(prepare(collapsed).unwrap_err(), MeshError::NoArea);
+        let mut collinear = clean.clone();
+        collinear
+            .positions
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, p)| *p = Vec3::new(i as f64, 2.0 * i as f64, 0.0));
+        assert_eq!(prepare(collinear).unwrap_err(), MeshError::NoArea);
+        // one zero-area face among others is kept, with a warning
+        let mut one_flat = clean.clone();
+        let [a, b, c] = one_flat.faces[0];
+        one_flat.positions[c as usize] = 0.5 * (one_flat.positions[a as usize] + one_flat.positions[b as usize]);
+        let p = prepare(one_flat).expect("valid");
+        assert!(p.warnings.iter().any(|w| w.contains("zero area")), "{:?}", p.warnings);
+        assert_eq!(p.mesh.faces.len(), clean.faces.len());
     }
 
     #[test]
