@@ -59,8 +59,8 @@ paths:
         mesh bytes, same API key) does not create a second job: it answers `202` with the
         first job and `Idempotent-Replayed: true`, whichever replica it reaches and whatever
         state the job is in, and across deploys that change a default. Params are compared as
-        sent (the JSON's key order and whitespace aside, not its resolved defaults: an
-        explicit default is other params). The same key with other params or another mesh is
+        sent (the JSON's key order, whitespace and number spelling aside, not its resolved
+        defaults: an explicit default is other params). The same key with other params or another mesh is
         `422` (`idempotency-key-reused`). Keys are kept with the job (per API key).
       parameters:
         - name: Idempotency-Key

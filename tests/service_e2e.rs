@@ -1021,6 +1021,22 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
         assert_eq!(again.status, 202, "params {p:?}: {}", String::from_utf8_lossy(&again.body));
         assert_eq!(again.json()["id"], bare.json()["id"], "params {p:?}");
     }
+    // A number is the value it spells: 4, 4.0 and 40e-1 are one radius.
+    let k4 = [("idempotency-key", "k-4")];
+    let four = portal
+        .submit_with(body.clone(), "s4.ply", Some(r#"{"mode": "smooth", "offset_radius": 4}"#), &k4)
+        .await;
+    assert_eq!(four.status, 202, "{}", String::from_utf8_lossy(&four.body));
+    for r in ["4.0", "40e-1", "4.000"] {
+        let p = format!(r#"{{"mode": "smooth", "offset_radius": {r}}}"#);
+        let again = portal.submit_with(body.clone(), "s4.ply", Some(&p), &k4).await;
+        assert_eq!(again.status, 202, "radius {r}: {}", String::from_utf8_lossy(&again.body));
+        assert_eq!(again.json()["id"], four.json()["id"], "radius {r}");
+    }
+    portal
+        .submit_with(body.clone(), "s4.ply", Some(r#"{"mode": "smooth", "offset_radius": 4.5}"#), &k4)
+        .await
+        .assert_problem(422, "idempotency-key-reused");
     // ... and only on them: an explicit default is another request, though it resolves alike.
     portal
         .submit_with(
@@ -1059,8 +1075,8 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
         .assert_problem(400, "bad-request");
     assert_eq!(
         portal.get("/v1/jobs").await.json()["jobs"].as_array().unwrap().len(),
-        3,
-        "three jobs for the portal (one per key)"
+        4,
+        "four jobs for the portal (one per key)"
     );
     let j = portal.wait_terminal(&id).await;
     assert_eq!(j["state"], "succeeded", "{j:#}");

@@ -275,10 +275,12 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// `v` with every object's keys in sorted order (whatever order `serde_json`'s maps keep), so
-/// that two spellings of the same JSON serialize alike.
+/// `v` with every object's keys in sorted order (whatever order `serde_json`'s maps keep) and
+/// every number as the double it denotes (`4`, `4.0` and `40e-1` are one value to the params),
+/// so that two spellings of the same JSON serialize alike. An integer beyond 2^53, which a
+/// double would round, stays as written.
 fn sorted_json(v: serde_json::Value) -> serde_json::Value {
-    use serde_json::Value;
+    use serde_json::{Number, Value};
     match v {
         Value::Object(m) => {
             let mut entries: Vec<(String, Value)> = m.into_iter().collect();
@@ -286,6 +288,14 @@ fn sorted_json(v: serde_json::Value) -> serde_json::Value {
             Value::Object(entries.into_iter().map(|(k, v)| (k, sorted_json(v))).collect())
         }
         Value::Array(a) => Value::Array(a.into_iter().map(sorted_json).collect()),
+        Value::Number(n) => {
+            const EXACT: u64 = 1 << 53;
+            let exact = n.as_u64().is_none_or(|u| u <= EXACT) && n.as_i64().is_none_or(|i| i.unsigned_abs() <= EXACT);
+            match n.as_f64().filter(|_| exact).and_then(Number::from_f64) {
+                Some(d) => Value::Number(d),
+                None => Value::Number(n),
+            }
+        }
         other => other,
     }
 }
