@@ -276,7 +276,8 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 /// `v` with every object's keys in sorted order (whatever order `serde_json`'s maps keep) and
-/// every number as the double it denotes (`4`, `4.0` and `40e-1` are one value to the params),
+/// every number as the double it denotes (`4`, `4.0` and `40e-1` are one value to the params;
+/// `-0` is `0`),
 /// so that two spellings of the same JSON serialize alike. An integer beyond 2^53, which a
 /// double would round, stays as written.
 fn sorted_json(v: serde_json::Value) -> serde_json::Value {
@@ -291,7 +292,13 @@ fn sorted_json(v: serde_json::Value) -> serde_json::Value {
         Value::Number(n) => {
             const EXACT: u64 = 1 << 53;
             let exact = n.as_u64().is_none_or(|u| u <= EXACT) && n.as_i64().is_none_or(|i| i.unsigned_abs() <= EXACT);
-            match n.as_f64().filter(|_| exact).and_then(Number::from_f64) {
+            // -0 is 0 to every parameter
+            match n
+                .as_f64()
+                .filter(|_| exact)
+                .map(|d| if d == 0.0 { 0.0 } else { d })
+                .and_then(Number::from_f64)
+            {
                 Some(d) => Value::Number(d),
                 None => Value::Number(n),
             }
@@ -870,4 +877,24 @@ async fn openapi() -> Response {
     r.headers_mut()
         .insert(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"));
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sorted_json;
+    use serde_json::json;
+
+    #[test]
+    fn canonical_params_ignore_key_order_spacing_and_number_spelling() {
+        let canon = |t: &str| sorted_json(serde_json::from_str(t).unwrap()).to_string();
+        assert_eq!(
+            canon(r#"{"b": 4, "a": {"y": -0, "x": 40e-1}}"#),
+            canon(r#"{"a":{"x":4.0,"y":0},"b":4.000}"#)
+        );
+        assert_eq!(canon(r#"{"a": [1, 2.5]}"#), json!({"a": [1.0, 2.5]}).to_string());
+        assert_ne!(canon(r#"{"r": 4}"#), canon(r#"{"r": 4.5}"#));
+        assert_ne!(canon(r#"{"r": [1, 2]}"#), canon(r#"{"r": [2, 1]}"#), "arrays keep their order");
+        // integers a double would round stay apart
+        assert_ne!(canon(r#"{"n": 9007199254740993}"#), canon(r#"{"n": 9007199254740992}"#));
+    }
 }
