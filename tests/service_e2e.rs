@@ -973,6 +973,36 @@ async fn api_keys_separate_tenants(db: Db) {
     srv.stop().await;
 }
 
+/// Overwrites a job's stored request fingerprint, as an older release would have written it.
+async fn set_request_fingerprint(db: &Db, data_dir: &std::path::Path, id: &str, fingerprint: &str) {
+    use sqlx::Connection;
+    let sql = "UPDATE jobs SET request_fingerprint = $1 WHERE id = $2";
+    let updated = match db {
+        Db::Sqlite => {
+            let url = format!("sqlite://{}", data_dir.join("meshmend.db").display());
+            let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+            sqlx::query(sql)
+                .bind(fingerprint)
+                .bind(id)
+                .execute(&mut c)
+                .await
+                .unwrap()
+                .rows_affected()
+        }
+        Db::Postgres(url) => {
+            let mut c = sqlx::PgConnection::connect(url).await.unwrap();
+            sqlx::query(sql)
+                .bind(fingerprint)
+                .bind(id)
+                .execute(&mut c)
+                .await
+                .unwrap()
+                .rows_affected()
+        }
+    };
+    assert_eq!(updated, 1, "job {id} not found");
+}
+
 /// `Idempotency-Key`: a retried submission returns the first job (no second job); the same
 /// key with other params is 422; keys are per tenant.
 async fn idempotency_key_returns_the_first_job(db: Db) {
@@ -990,6 +1020,19 @@ async fn idempotency_key_returns_the_first_job(db: Db) {
     assert_eq!(again.json()["id"], id.as_str());
     assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
     assert_eq!(again.header("location").unwrap(), format!("/v1/jobs/{id}"));
+    // A job stored before params were compared as sent carries the fingerprint of its resolved
+    // params: its retry still replays (the stored fingerprint now matches no other rule).
+    let legacy = {
+        use sha2::Digest;
+        let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02x}")).collect::<String>();
+        let resolved = serde_json::to_string(&meshmend::fill::FillParams::from_json(SMOOTH).unwrap()).unwrap();
+        let (p, m) = (hex(&sha2::Sha256::digest(resolved.as_bytes())), hex(&sha2::Sha256::digest(&body)));
+        hex(&sha2::Sha256::digest(format!("params:{p}\nmesh:{m}").as_bytes()))
+    };
+    set_request_fingerprint(&db, srv.dir.path(), &id, &legacy).await;
+    let old = portal.submit_with(body.clone(), "s.ply", Some(SMOOTH), &key).await;
+    assert_eq!(old.status, 202, "{}", String::from_utf8_lossy(&old.body));
+    assert_eq!(old.json()["id"], id.as_str());
     // The retry is compared on the params as sent, whatever their key order and spacing (not
     // on the resolved params, which a deploy's new defaults would change).
     let spelled = portal
