@@ -275,20 +275,19 @@ fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// `v` with every object's keys in sorted order (whatever order `serde_json`'s maps keep) and
-/// every number as the double it denotes (`4`, `4.0` and `40e-1` are one value to the params;
-/// `-0` is `0`),
-/// so that two spellings of the same JSON serialize alike. An integer beyond 2^53, which a
-/// double would round, stays as written.
-fn sorted_json(v: serde_json::Value) -> serde_json::Value {
+/// `v` in canonical form, so that two spellings of the same JSON serialize alike: every
+/// object's keys in sorted order (whatever order `serde_json`'s maps keep), every number as the
+/// double it denotes (`4`, `4.0` and `40e-1` are one value to the params; `-0` is `0`). An
+/// integer beyond 2^53, which a double would round, stays as written.
+fn canonical_json(v: serde_json::Value) -> serde_json::Value {
     use serde_json::{Number, Value};
     match v {
         Value::Object(m) => {
             let mut entries: Vec<(String, Value)> = m.into_iter().collect();
             entries.sort_by(|a, b| a.0.cmp(&b.0));
-            Value::Object(entries.into_iter().map(|(k, v)| (k, sorted_json(v))).collect())
+            Value::Object(entries.into_iter().map(|(k, v)| (k, canonical_json(v))).collect())
         }
-        Value::Array(a) => Value::Array(a.into_iter().map(sorted_json).collect()),
+        Value::Array(a) => Value::Array(a.into_iter().map(canonical_json).collect()),
         Value::Number(n) => {
             const EXACT: u64 = 1 << 53;
             let exact = n.as_u64().is_none_or(|u| u <= EXACT) && n.as_i64().is_none_or(|i| i.unsigned_abs() <= EXACT);
@@ -410,7 +409,7 @@ async fn submit_inner(
     }
 
     let mut params: Option<FillParams> = None;
-    // The `params` part as submitted, canonical (keys sorted, no whitespace): what a retried
+    // The `params` part as submitted, in canonical JSON ([`canonical_json`]): what a retried
     // Idempotency-Key is compared on, so that a deploy that adds a parameter or changes a
     // default does not turn a retry into "different params".
     let mut params_submitted = String::from("{}");
@@ -456,7 +455,7 @@ async fn submit_inner(
                     let v = serde_json::from_str::<serde_json::Value>(text).map_err(|e| {
                         Problem::new(Kind::InvalidParams, format!("the `params` part is not JSON: {e}")).with_field("params")
                     })?;
-                    params_submitted = sorted_json(v).to_string();
+                    params_submitted = canonical_json(v).to_string();
                     p
                 };
                 params = Some(p);
@@ -881,12 +880,12 @@ async fn openapi() -> Response {
 
 #[cfg(test)]
 mod tests {
-    use super::sorted_json;
+    use super::canonical_json;
     use serde_json::json;
 
     #[test]
     fn canonical_params_ignore_key_order_spacing_and_number_spelling() {
-        let canon = |t: &str| sorted_json(serde_json::from_str(t).unwrap()).to_string();
+        let canon = |t: &str| canonical_json(serde_json::from_str(t).unwrap()).to_string();
         assert_eq!(
             canon(r#"{"b": 4, "a": {"y": -0, "x": 40e-1}}"#),
             canon(r#"{"a":{"x":4.0,"y":0},"b":4.000}"#)
