@@ -14,14 +14,13 @@ differs from the public cases:
   - pits: random round pits of random size and depth on a flat plate (sparse, stochastic).
 Seeds are fixed, so the cases are the same on every run.
 """
-import json, os, sys
+import os, sys
 import numpy as np
 
 here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, here)
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
-import meshlib  # noqa: E402
-from new_surfaces import SIZE, RADIUS, lattice, cut_disk, hex_centres, nearest_distance  # noqa: E402
+from new_surfaces import SIZE, lattice, hex_centres, nearest_distance, write_case  # noqa: E402
 
 AMP = 1.4
 
@@ -82,18 +81,8 @@ if __name__ == '__main__':
         if np.cross(V[F[0, 1]] - V[F[0, 0]], V[F[0, 2]] - V[F[0, 0]])[2] < 0:
             F = F[:, ::-1].copy()
         ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
-        d = np.linalg.norm(Q - Q[ci], axis=1)
-        VI, FI = cut_disk(V, F, d, RADIUS)
-        out = os.path.join(dst, name)
-        os.makedirs(out, exist_ok=True)
-        meshlib.write_ply(f'{out}/truth.ply', V, F)
-        meshlib.write_ply(f'{out}/input.ply', VI, FI)
-        e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
-        meta = dict(name=name, base='plane', pattern=kind_class, pattern_kind=kind, period=float(period),
-                    amplitude=AMP, outer_boundary=True, mean_edge=float(e), generator='bench/more_patterns.py',
-                    base_param={'origin': [0, 0, 0], 'normal': [0, 0, 1], 'u_axis': [1, 0, 0], 'v_axis': [0, 1, 0],
-                                'pattern_coords': 'pu = x, pv = y'},
-                    holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}])
-        json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
-        loops = meshlib.boundary_loops(FI, len(VI))
-        print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', len(F) - len(FI))
+        write_case(os.path.join(dst, name), V, F, ci, np.linalg.norm(Q - Q[ci], axis=1),
+                   dict(name=name, base='plane', pattern=kind_class, pattern_kind=kind, period=float(period),
+                        amplitude=AMP, generator='bench/more_patterns.py',
+                        base_param={'origin': [0, 0, 0], 'normal': [0, 0, 1], 'u_axis': [1, 0, 0],
+                                    'v_axis': [0, 1, 0], 'pattern_coords': 'pu = x, pv = y'}))

@@ -83,6 +83,22 @@ def cut_disk(V, F, d, radius):
     return V[used], (np.cumsum(used) - 1)[F2]
 
 
+def write_case(out, V, F, ci, d, fields):
+    """Writes the case folder `out`: truth.ply (V, F), input.ply (the faces touching the disk
+    d < RADIUS around vertex ci removed) and meta.json (`fields` plus the outer boundary, the
+    mean edge and the hole); prints the input's loop lengths."""
+    VI, FI = cut_disk(V, F, d, RADIUS)
+    os.makedirs(out, exist_ok=True)
+    meshlib.write_ply(f'{out}/truth.ply', V, F)
+    meshlib.write_ply(f'{out}/input.ply', VI, FI)
+    e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
+    meta = dict(fields, outer_boundary=True, mean_edge=float(e),
+                holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}])
+    json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
+    loops = meshlib.boundary_loops(FI, len(VI))
+    print(os.path.basename(out), 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', len(F) - len(FI))
+
+
 def torus(Q, R, r, phi0):
     """Pattern coordinates (pu, pv) = ((R + r cos phi0) theta, r (phi - phi0)) to points, normals."""
     th = Q[:, 0] / (R + r * np.cos(phi0))
@@ -124,16 +140,6 @@ if __name__ == '__main__':
         f0 = F0[len(F0) // 2]
         F = F0 if np.cross(P[f0[1]] - P[f0[0]], P[f0[2]] - P[f0[0]]) @ n[f0[0]] > 0 else F0[:, ::-1].copy()
         ci = int(np.argmin(np.linalg.norm(Q, axis=1)))
-        d = np.linalg.norm(V - V[ci], axis=1)
-        VI, FI = cut_disk(V, F, d, RADIUS)
-        out = os.path.join(dst, name)
-        os.makedirs(out, exist_ok=True)
-        meshlib.write_ply(f'{out}/truth.ply', V, F)
-        meshlib.write_ply(f'{out}/input.ply', VI, FI)
-        e = np.linalg.norm(V[F[:, 0]] - V[F[:, 1]], axis=1).mean()
-        meta = dict(name=name, pattern='near-regular', pattern_kind=kind, period=period, amplitude=AMP,
-                    outer_boundary=True, mean_edge=float(e), generator='bench/new_surfaces.py',
-                    holes=[{'center': V[ci].tolist(), 'radius': RADIUS, 'shape': 'disk'}], **meta_base)
-        json.dump(meta, open(f'{out}/meta.json', 'w'), indent=1)
-        loops = meshlib.boundary_loops(FI, len(VI))
-        print(name, 'vertices', len(V), 'loops', [len(l) for l in loops], 'removed faces', len(F) - len(FI))
+        write_case(os.path.join(dst, name), V, F, ci, np.linalg.norm(V - V[ci], axis=1),
+                   dict(name=name, pattern='near-regular', pattern_kind=kind, period=period, amplitude=AMP,
+                        generator='bench/new_surfaces.py', **meta_base))
