@@ -42,9 +42,10 @@ enum Command {
         /// `relief` (default) continues the surrounding relief; `smooth` is the Liepa fill alone.
         #[arg(long)]
         mode: Option<String>,
-        /// JSON parameters (DESIGN §3); unknown fields are rejected.
+        /// JSON parameters (DESIGN §3): a file, or the JSON itself when it starts with `{`;
+        /// unknown fields are rejected.
         #[arg(long)]
-        params: Option<PathBuf>,
+        params: Option<String>,
         /// Print the per-hole report as JSON on stdout.
         #[arg(long)]
         report: bool,
@@ -156,16 +157,18 @@ fn cmd_fill(
     input: &std::path::Path,
     output: &std::path::Path,
     mode: Option<&str>,
-    params_path: Option<&std::path::Path>,
+    params_arg: Option<&str>,
     print_report: bool,
     quiet: bool,
     intermediates: Option<&std::path::Path>,
 ) -> Result<(), String> {
     use meshmend::fill::{FillParams, fill_holes_owned, params::Mode};
-    let mut params = match params_path {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
-            FillParams::from_json(&text).map_err(|e| format!("{}: {e}", p.display()))?
+    let mut params = match params_arg {
+        // inline JSON: no file name starts with `{` in practice, and a params document must
+        Some(json) if json.trim_start().starts_with('{') => FillParams::from_json(json).map_err(|e| format!("--params: {e}"))?,
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+            FillParams::from_json(&text).map_err(|e| format!("{path}: {e}"))?
         }
         None => FillParams::default(),
     };
