@@ -224,3 +224,22 @@ fn convert_keeps_positions_and_faces_across_formats() {
         "PLY → OBJ → PLY moved a vertex"
     );
 }
+
+#[test]
+fn intermediates_show_the_coarse_surface_and_the_relief_of_each_hole() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let inp = write_mesh(d, "in.ply", &domes_with_hole());
+    let stages = d.join("stages");
+    let out = fill(&inp, &d.join("out.ply"), &["--intermediates", path_str(&stages)]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let coarse = read_mesh(&stages.join("hole1-coarse.ply"));
+    let relief = read_mesh(&stages.join("hole1-relief.ply"));
+    assert_eq!(coarse.vertex_count(), relief.vertex_count(), "one domain, two views");
+    let red = relief.vertex_props.iter().find(|p| p.name == "red").expect("relief as colour");
+    let (lo, hi) = red
+        .values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    assert!(hi - lo > 100.0, "the domes' relief shows in the colour: red spans {lo}..{hi}");
+}
