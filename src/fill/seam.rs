@@ -398,7 +398,10 @@ mod tests {
         let withheld = vec![Vec3::z(); x.len()];
         let mut y = before.clone();
         assert_eq!(sharpen_rim(&d, &mut y, &withheld, limit), 0.0);
-        assert_only_rings_moved(&disk, &before, &y, 1..=0);
+        assert!(
+            y.iter().zip(&before).all(|(a, b)| a.map(f64::to_bits) == b.map(f64::to_bits)),
+            "sharpening a sharp rim moved a vertex"
+        );
     }
 
     /// A flat disk and fill inside a circular crease about a ring out (a cone beyond r = 8.5): the
