@@ -331,20 +331,20 @@ fn main() {
         let offset_guess = (1.35 * r).max(20.0);
         let side = 2.0 * (r + offset_guess) * 1.15 + 30.0;
         let label = format!("r={r:.0}");
-        if let Some(p) = predict(&fast_fit, d) {
-            if p > left(&t_start) - 30.0 {
-                fast_rows.push(Row {
-                    label: label.clone(),
-                    edges: 0,
-                    added: 0,
-                    domain: None,
-                    exemplars: None,
-                    stages: vec![],
-                    total: 0.0,
-                    note: format!("skipped: predicted {p:.0} s > budget left"),
-                });
-                continue;
-            }
+        if let Some(p) = predict(&fast_fit, d)
+            && p > left(&t_start) - 30.0
+        {
+            fast_rows.push(Row {
+                label: label.clone(),
+                edges: 0,
+                added: 0,
+                domain: None,
+                exemplars: None,
+                stages: vec![],
+                total: 0.0,
+                note: format!("skipped: predicted {p:.0} s > budget left"),
+            });
+            continue;
         }
         let t = Instant::now();
         let mesh = holed_lattice(side, r, bumps);
@@ -366,23 +366,22 @@ fn main() {
                 });
                 continue;
             }
-            if exact {
-                if let Some(p) = predict(&exact_fit, d) {
-                    if p > args.exact_limit || p > left(&t_start) - 30.0 {
-                        exact_on = false;
-                        exact_rows.push(Row {
-                            label: label.clone(),
-                            edges: 0,
-                            added: 0,
-                            domain: None,
-                            exemplars: None,
-                            stages: vec![],
-                            total: 0.0,
-                            note: format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit),
-                        });
-                        continue;
-                    }
-                }
+            if exact
+                && let Some(p) = predict(&exact_fit, d)
+                && (p > args.exact_limit || p > left(&t_start) - 30.0)
+            {
+                exact_on = false;
+                exact_rows.push(Row {
+                    label: label.clone(),
+                    edges: 0,
+                    added: 0,
+                    domain: None,
+                    exemplars: None,
+                    stages: vec![],
+                    total: 0.0,
+                    note: format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit),
+                });
+                continue;
             }
             let limit = if exact { args.exact_limit } else { left(&t_start).max(30.0) };
             let ctl = Deadline(Instant::now() + Duration::from_secs_f64(limit));

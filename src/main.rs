@@ -1,6 +1,6 @@
 //! The `meshmend` command line: inspect holes, convert formats, fill, serve.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -16,6 +16,8 @@ struct Cli {
     command: Command,
 }
 
+// `Serve` carries the service's whole configuration; the enum is built once per process.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// List the boundary loops of a mesh and which are holes.
@@ -98,7 +100,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn cmd_holes(file: &PathBuf, json: bool) -> Result<(), String> {
+fn cmd_holes(file: &Path, json: bool) -> Result<(), String> {
     let mesh = io::read_path(file, &ReadLimits::default()).map_err(|e| format!("{}: {e}", file.display()))?;
     let prepared = validate::prepare(mesh).map_err(|e| format!("{}: {e}", file.display()))?;
     let mut loops = boundary_loops(&prepared.mesh, &prepared.topology);
@@ -132,7 +134,7 @@ fn cmd_holes(file: &PathBuf, json: bool) -> Result<(), String> {
     Ok(())
 }
 
-fn cmd_convert(input: &PathBuf, output: &PathBuf, ascii: bool) -> Result<(), String> {
+fn cmd_convert(input: &Path, output: &Path, ascii: bool) -> Result<(), String> {
     let mesh = io::read_path(input, &ReadLimits::default()).map_err(|e| format!("{}: {e}", input.display()))?;
     let format = io::Format::from_path(output)
         .ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?;
@@ -154,13 +156,13 @@ impl meshmend::fill::Control for BarControl {
 }
 
 fn cmd_fill(
-    input: &std::path::Path,
-    output: &std::path::Path,
+    input: &Path,
+    output: &Path,
     mode: Option<&str>,
     params_arg: Option<&str>,
     print_report: bool,
     quiet: bool,
-    intermediates: Option<&std::path::Path>,
+    intermediates: Option<&Path>,
 ) -> Result<(), String> {
     use meshmend::fill::{FillParams, fill_holes_owned, params::Mode};
     let mut params = match params_arg {
@@ -272,7 +274,7 @@ fn cmd_fill(
 
 /// Writes `hole{i}-coarse.ply` (S with its fill) and `hole{i}-relief.ply` (the domain with the
 /// relief's normal component as colour) for each hole.
-fn write_intermediates(dir: &std::path::Path, items: &[(usize, meshmend::fill::relief_fill::ReliefDebug)]) -> Result<(), String> {
+fn write_intermediates(dir: &Path, items: &[(usize, meshmend::fill::relief_fill::ReliefDebug)]) -> Result<(), String> {
     use meshmend::mesh::{ScalarKind, VertexProperty};
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     for (li, d) in items {

@@ -394,14 +394,14 @@ fn fill(
             seconds: t_assemble.elapsed().as_secs_f64(),
         },
     ];
-    if holes.is_empty() {
-        if let Some(f) = failed.first() {
-            // nothing could be filled: that is a failure, not an empty success
-            return Err(FillError::Hole {
-                hole: f.loop_index,
-                reason: f.reason.clone(),
-            });
-        }
+    if holes.is_empty()
+        && let Some(f) = failed.first()
+    {
+        // nothing could be filled: that is a failure, not an empty success
+        return Err(FillError::Hole {
+            hole: f.loop_index,
+            reason: f.reason.clone(),
+        });
     }
     let report = FillReport {
         mode: params.mode,

@@ -48,6 +48,7 @@ pub enum OffsetError {
 /// Builds D for the hole `loop_vertices` of `(mesh, topo)` filled by `fill_positions` (new
 /// vertices, indexed from `mesh.positions.len()` in `fill_faces`). `radius`: `None` for the
 /// automatic choice. Returns the domain and warnings.
+#[allow(clippy::too_many_arguments)] // the loop, its smooth fill and the radius rule: all plain data
 pub fn offset_domain(
     mesh: &Mesh,
     topo: &Topology,

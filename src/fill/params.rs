@@ -341,10 +341,10 @@ impl FillParams {
                 reason,
             })
         };
-        if let Some(r) = self.offset_radius {
-            if !(r.is_finite() && r > 0.0) {
-                return bad("offset_radius", format!("must be a positive finite number, got {r}"));
-            }
+        if let Some(r) = self.offset_radius
+            && !(r.is_finite() && r > 0.0)
+        {
+            return bad("offset_radius", format!("must be a positive finite number, got {r}"));
         }
         let s = &self.smoothing;
         if s.iterations > 1000 {
@@ -366,7 +366,7 @@ impl FillParams {
             );
         }
         let g = &self.signature;
-        if g.size % 2 == 0 || !(3..=31).contains(&g.size) {
+        if g.size.is_multiple_of(2) || !(3..=31).contains(&g.size) {
             return bad("signature.size", format!("must be odd and in 3..=31, got {}", g.size));
         }
         if !(1..=16).contains(&g.k) {
@@ -378,10 +378,10 @@ impl FillParams {
         if !(0.0..=10.0).contains(&g.histogram) {
             return bad("signature.histogram", format!("must be in [0, 10], got {}", g.histogram));
         }
-        if let Some(sp) = g.spacing {
-            if !(0.25..=8.0).contains(&sp) {
-                return bad("signature.spacing", format!("must be in [0.25, 8] mean edges, got {sp}"));
-            }
+        if let Some(sp) = g.spacing
+            && !(0.25..=8.0).contains(&sp)
+        {
+            return bad("signature.spacing", format!("must be in [0.25, 8] mean edges, got {sp}"));
         }
         match &self.holes {
             HoleSelection::Near(near) => {

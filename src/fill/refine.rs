@@ -148,7 +148,7 @@ fn next(h: u32) -> u32 {
 }
 #[inline]
 fn prev(h: u32) -> u32 {
-    if h % 3 == 0 { h + 2 } else { h - 1 }
+    if h.is_multiple_of(3) { h + 2 } else { h - 1 }
 }
 #[inline]
 fn link(opp: &mut [u32], h: u32, g: u32) {

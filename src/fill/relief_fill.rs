@@ -246,9 +246,7 @@ pub fn relief_fill(
 
         let t = begin(Stage::Synthesize)?;
         let mut state = vec![ReliefState::Known; nd];
-        for v in nr..nd {
-            state[v] = ReliefState::Unknown;
-        }
+        state[nr..].fill(ReliefState::Unknown);
         // One-sided Laplacians (the loop's, the rim's) are no data (DESIGN §2.5).
         for &v in dom.hole_loop.iter().chain(&dom.rim) {
             state[v as usize] = ReliefState::Invalid;

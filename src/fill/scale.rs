@@ -79,7 +79,7 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
         broadband: false,
     };
     let n = o.len().min(s.len()).min(normals.len());
-    if n < 2 || !(unit > 0.0) {
+    if n < 2 || unit.is_nan() || unit <= 0.0 {
         return none;
     }
     let heights: Vec<f64> = (0..n).map(|v| (o[v] - s[v]).dot(&normals[v])).collect();
@@ -98,13 +98,13 @@ pub fn estimate_spacing(o: &[Vec3], s: &[Vec3], normals: &[Vec3], unit: f64) -> 
     let Some(near) = correlation(KNEE_EDGES + 1.0) else {
         return none;
     };
-    if let Some((_, zero_lag)) = zero_crossing(&near) {
-        if zero_lag <= KNEE_EDGES {
-            return ScaleEstimate {
-                zero_lag: Some(zero_lag),
-                ..none
-            };
-        }
+    if let Some((_, zero_lag)) = zero_crossing(&near)
+        && zero_lag <= KNEE_EDGES
+    {
+        return ScaleEstimate {
+            zero_lag: Some(zero_lag),
+            ..none
+        };
     }
     let Some(c) = correlation(MAX_LAG_EDGES) else {
         return none;

@@ -102,10 +102,11 @@ pub fn reference_dihedral(d: &SeamDomain<'_>, x: &[Vec3]) -> Option<f64> {
             if (u as usize) >= nr || u < v || region_ring[u as usize] == usize::MAX {
                 continue;
             }
-            if let Some((angle, f, g)) = dihedral(d, x, h) {
-                if region_face(f) && region_face(g) {
-                    reference.push(angle);
-                }
+            if let Some((angle, f, g)) = dihedral(d, x, h)
+                && region_face(f)
+                && region_face(g)
+            {
+                reference.push(angle);
             }
         }
     }

@@ -235,7 +235,7 @@ pub fn synthesize(
     let knn_tree = |p: Vector2<f64>, out: &mut Vec<(u32, f32)>| {
         let res = tree.query(&[p.x, p.y]).nearest_n::<SquaredEuclidean<f64>>(kq).execute();
         let start = out.len();
-        out.extend(res.iter().map(|r| (r.item as u32, (1.0 / r.distance.max(1e-24)) as f32)));
+        out.extend(res.iter().map(|r| (r.item, (1.0 / r.distance.max(1e-24)) as f32)));
         let last = out.last().map_or(0, |x| x.0);
         out.resize(start + k, (last, 0.0));
     };
@@ -519,10 +519,10 @@ pub fn synthesize(
                         out.push(c);
                     }
                 }
-                if sources[v as usize] != u32::MAX {
-                    if let Some(c) = exemplar_index_of(sources[v as usize]) {
-                        out.push(c);
-                    }
+                if sources[v as usize] != u32::MAX
+                    && let Some(c) = exemplar_index_of(sources[v as usize])
+                {
+                    out.push(c);
                 }
             };
             let e = if exact {
@@ -603,6 +603,9 @@ fn shifted_source(uv: &[[f64; 2]], jacobians: &[Matrix2<f64>], v: u32, w: u32, s
 /// rings gave the same means.
 const VOTE_RINGS: usize = 2;
 
+/// Appends the k nearest vertices of a (u, v) point with their inverse-squared-distance weights.
+type KnnFn<'a> = dyn Fn(Vector2<f64>, &mut Vec<(u32, f32)>) + Sync + 'a;
+
 /// What [`vote_core_relief`] reads: the domain's (u, v) chart, the Jacobians (columns: the
 /// (u, v) step of a unit world step along T and B), each vertex's hole ring, which vertices
 /// were known before synthesis, and the relief (read only where known).
@@ -628,13 +631,7 @@ struct VoteDomain<'a> {
 /// against the original surface next to them, and voting them too moved the public scans'
 /// seams by 1–1.5° (bunny −2.7° → −4.2°, igea +2.9° → +3.6° from the truth's). Returns the
 /// voted relief of every core vertex with at least one proposal.
-fn vote_core_relief(
-    d: &VoteDomain<'_>,
-    hole_order: &[u32],
-    sources: &[u32],
-    rim_rings: usize,
-    knn: &(dyn Fn(Vector2<f64>, &mut Vec<(u32, f32)>) + Sync),
-) -> Vec<(u32, Vec3)> {
+fn vote_core_relief(d: &VoteDomain<'_>, hole_order: &[u32], sources: &[u32], rim_rings: usize, knn: &KnnFn<'_>) -> Vec<(u32, Vec3)> {
     let inside = |p: &Vector2<f64>| (0.0..=1.0).contains(&p.x) && (0.0..=1.0).contains(&p.y);
     let copied = |v: u32| sources[v as usize] != u32::MAX;
     hole_order
@@ -874,6 +871,7 @@ mod tests {
     /// copied the relief 25 steps to their right, a smooth analytic field; returns the pieces
     /// of a vote: topology, (u, v) = position / 60, Jacobians, rings, known flags, relief
     /// (copies in the hole), the hole's vertices and their sources.
+    #[allow(clippy::type_complexity)]
     fn shifted_hole() -> (
         Topology,
         Vec<[f64; 2]>,

@@ -16,13 +16,13 @@ use crate::mesh::Vec3;
 /// have no spread. Deterministic: each sample's sums are kept apart and added in sample order.
 pub fn radial_autocorrelation(points: &[Vec3], values: &[f64], stride: usize, bin: f64, bins: usize) -> Option<Vec<Option<f64>>> {
     let n = points.len().min(values.len());
-    if n < 2 || !(bin > 0.0) || bins == 0 {
+    if n < 2 || bin.is_nan() || bin <= 0.0 || bins == 0 {
         return None;
     }
     let mean = values[..n].iter().sum::<f64>() / n as f64;
     let centred: Vec<f64> = values[..n].iter().map(|v| v - mean).collect();
     let var = centred.iter().map(|f| f * f).sum::<f64>() / n as f64;
-    if !(var > 0.0) || !var.is_finite() {
+    if !(var.is_finite() && var > 0.0) {
         return None;
     }
     let coords: Vec<[f64; 3]> = points[..n].iter().map(|p| [p.x, p.y, p.z]).collect();

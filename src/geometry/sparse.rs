@@ -324,10 +324,10 @@ mod tests {
                     seen[r][c] = true;
                 }
             }
-            for r in 0..n {
-                for c in 0..n {
+            for (r, row) in seen.iter().enumerate() {
+                for (c, &was_seen) in row.iter().enumerate() {
                     let expected = triplets.iter().any(|&(a, b, _)| a == r && b == c) && !(lower_only && r < c);
-                    assert_eq!(seen[r][c], expected, "pattern at ({r}, {c})");
+                    assert_eq!(was_seen, expected, "pattern at ({r}, {c})");
                 }
             }
         }

@@ -293,7 +293,7 @@ fn next_he(h: u32) -> u32 {
 }
 #[inline]
 fn prev_he(h: u32) -> u32 {
-    if h % 3 == 0 { h + 2 } else { h - 1 }
+    if h.is_multiple_of(3) { h + 2 } else { h - 1 }
 }
 #[inline]
 fn he_ends(faces: &[[u32; 3]], h: usize) -> (u32, u32) {
