@@ -181,8 +181,10 @@ fn cmd_fill(
             other => return Err(format!("--mode: expected `relief` or `smooth`, got `{other}`")),
         };
     }
-    if intermediates.is_some() {
+    if let Some(dir) = intermediates {
         params.debug_intermediates = true;
+        // before the fill: a folder that cannot be made fails the run before any work or output
+        std::fs::create_dir_all(dir).map_err(|e| format!("--intermediates {}: {e}", dir.display()))?;
     }
     let format = match params.output.format {
         Some(f) => f,
@@ -276,7 +278,6 @@ fn cmd_fill(
 /// relief's normal component as colour) for each hole.
 fn write_intermediates(dir: &Path, items: &[(usize, meshmend::fill::relief_fill::ReliefDebug)]) -> Result<(), String> {
     use meshmend::mesh::{ScalarKind, VertexProperty};
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     for (li, d) in items {
         let coarse = dir.join(format!("hole{li}-coarse.ply"));
         io::write_path(&d.coarse, &coarse, io::Format::Ply, &WriteOptions { binary: true })

@@ -242,4 +242,11 @@ fn intermediates_show_the_coarse_surface_and_the_relief_of_each_hole() {
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     assert!(hi - lo > 100.0, "the domes' relief shows in the colour: red spans {lo}..{hi}");
+
+    // a folder that cannot be made (under a file) fails the run before it writes anything
+    let out_path = d.join("never.ply");
+    let out = fill(&inp, &out_path, &["--intermediates", path_str(&inp.join("stages"))]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--intermediates"), "{}", stderr(&out));
+    assert!(!out_path.exists(), "the output was written although the run failed");
 }
