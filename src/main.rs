@@ -191,6 +191,10 @@ fn cmd_fill(
         None => io::Format::from_path(output)
             .ok_or_else(|| format!("{}: unknown output extension (use .ply, .obj, .stl or .off)", output.display()))?,
     };
+    // checked before the fill, which can take long on a large mesh
+    if let Some(folder) = output.parent().filter(|p| !p.as_os_str().is_empty() && !p.is_dir()) {
+        return Err(format!("{}: the folder {} does not exist", output.display(), folder.display()));
+    }
     let t_read = std::time::Instant::now();
     let mesh = io::read_path(input, &ReadLimits::default()).map_err(|e| format!("{}: {e}", input.display()))?;
     let prepared = validate::prepare(mesh).map_err(|e| format!("{}: {e}", input.display()))?;

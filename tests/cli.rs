@@ -170,6 +170,7 @@ fn bad_input_exits_non_zero_with_a_message_naming_the_problem() {
     let garbage = file("garbage.ply", b"ply\nformat ascii 1.0\nelement vertex banana\nend_header\n");
     let missing = d.join("missing.ply");
     let (xyz, nope, empty_obj) = (d.join("out.xyz"), d.join("nope.json"), d.join("empty.obj"));
+    let no_folder = d.join("no").join("such").join("out.ply");
     let out_path = d.join("out.ply");
     let o = path_str(&out_path);
     let cases: Vec<(Vec<&str>, &str)> = vec![
@@ -180,6 +181,7 @@ fn bad_input_exits_non_zero_with_a_message_naming_the_problem() {
         (vec!["fill", path_str(&missing), "-o", o], "missing.ply"),
         (vec!["fill", path_str(&good), "-o", path_str(&xyz)], "unknown output extension"),
         (vec!["fill", path_str(&good), "-o", o, "--mode", "bumpy"], "--mode"),
+        (vec!["fill", path_str(&good), "-o", path_str(&no_folder)], "does not exist"),
         (
             vec!["fill", path_str(&good), "-o", o, "--params", r#"{"signature": {"size": 4}}"#],
             "signature.size",
