@@ -166,7 +166,8 @@ fn cmd_fill(
 ) -> Result<(), String> {
     use meshmend::fill::{FillParams, fill_holes_owned, params::Mode};
     let mut params = match params_arg {
-        // inline JSON: no file name starts with `{` in practice, and a params document must
+        // inline JSON: a params document is an object, so it starts with `{`, and file names in
+        // practice do not
         Some(json) if json.trim_start().starts_with('{') => FillParams::from_json(json).map_err(|e| format!("--params: {e}"))?,
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
