@@ -185,6 +185,22 @@ struct Row {
     note: String,
 }
 
+impl Row {
+    /// A size without results (skipped, or its fill failed), with the reason.
+    fn not_run(label: String, edges: usize, note: String) -> Row {
+        Row {
+            label,
+            edges,
+            added: 0,
+            domain: None,
+            exemplars: None,
+            stages: vec![],
+            total: 0.0,
+            note,
+        }
+    }
+}
+
 fn print_table(title: &str, stages: &[&str], rows: &[Row], relief: bool) {
     println!("\n### {title}\n");
     let mut head = vec!["case".to_string(), "bnd edges".into(), "verts added".into()];
@@ -269,16 +285,11 @@ fn main() {
         if let Some(p) = predict(&fit, n as f64) {
             // keep 40 % of the budget for the relief and sphere sections
             if p > left(&t_start) - 0.4 * args.budget {
-                rows.push(Row {
-                    label: format!("r={r:.0}"),
-                    edges: n,
-                    added: 0,
-                    domain: None,
-                    exemplars: None,
-                    stages: vec![],
-                    total: 0.0,
-                    note: format!("skipped: predicted {p:.0} s > budget left"),
-                });
+                rows.push(Row::not_run(
+                    format!("r={r:.0}"),
+                    n,
+                    format!("skipped: predicted {p:.0} s > budget left"),
+                ));
                 continue;
             }
         }
@@ -334,16 +345,7 @@ fn main() {
         if let Some(p) = predict(&fast_fit, d)
             && p > left(&t_start) - 30.0
         {
-            fast_rows.push(Row {
-                label: label.clone(),
-                edges: 0,
-                added: 0,
-                domain: None,
-                exemplars: None,
-                stages: vec![],
-                total: 0.0,
-                note: format!("skipped: predicted {p:.0} s > budget left"),
-            });
+            fast_rows.push(Row::not_run(label.clone(), 0, format!("skipped: predicted {p:.0} s > budget left")));
             continue;
         }
         let t = Instant::now();
@@ -354,16 +356,11 @@ fn main() {
         for search in [Search::Fast, Search::Exact] {
             let exact = search == Search::Exact;
             if exact && !exact_on {
-                exact_rows.push(Row {
-                    label: label.clone(),
-                    edges: 0,
-                    added: 0,
-                    domain: None,
-                    exemplars: None,
-                    stages: vec![],
-                    total: 0.0,
-                    note: "skipped: a smaller size reached the exact limit".into(),
-                });
+                exact_rows.push(Row::not_run(
+                    label.clone(),
+                    0,
+                    "skipped: a smaller size reached the exact limit".to_string(),
+                ));
                 continue;
             }
             if exact
@@ -371,16 +368,11 @@ fn main() {
                 && (p > args.exact_limit || p > left(&t_start) - 30.0)
             {
                 exact_on = false;
-                exact_rows.push(Row {
-                    label: label.clone(),
-                    edges: 0,
-                    added: 0,
-                    domain: None,
-                    exemplars: None,
-                    stages: vec![],
-                    total: 0.0,
-                    note: format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit),
-                });
+                exact_rows.push(Row::not_run(
+                    label.clone(),
+                    0,
+                    format!("skipped: predicted {p:.0} s ≥ {} s limit or budget", args.exact_limit),
+                ));
                 continue;
             }
             let limit = if exact { args.exact_limit } else { left(&t_start).max(30.0) };
@@ -426,16 +418,11 @@ fn main() {
                     if exact {
                         exact_on = false;
                     }
-                    rows_ref.push(Row {
-                        label: label.clone(),
-                        edges: 0,
-                        added: 0,
-                        domain: None,
-                        exemplars: None,
-                        stages: vec![],
-                        total: 0.0,
-                        note: format!("{e} after {wall:.1} s (limit {limit:.0} s)"),
-                    });
+                    rows_ref.push(Row::not_run(
+                        label.clone(),
+                        0,
+                        format!("{e} after {wall:.1} s (limit {limit:.0} s)"),
+                    ));
                 }
             }
             eprintln!("relief {search:?} domain≈{d} done in {wall:.1} s");
