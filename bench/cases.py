@@ -43,8 +43,8 @@ for n in names:
     if r.returncode != 0:
         print(n.ljust(22), "FAILED", r.stderr.strip()[-300:])
         continue
-    fill_s = next((json.loads(l[10:])["fill_s"] for l in r.stdout.splitlines() if l.startswith("PEER_INFO")), None)
-    report = json.loads("\n".join(l for l in r.stdout.splitlines() if not l.startswith("PEER_INFO")))
+    report = json.loads(r.stdout)
+    fill_s = report["seconds"]
     spacing = [h.get("sample_spacing") for h in report["holes"]]
     cmd = [a.python, os.path.join(root, "..", "shared", "eval", "score.py"), os.path.join(cases_dir, n), out]
     if not a.selfint:

@@ -271,10 +271,14 @@ fn cmd_fill(
         read_s,
         write_s
     );
-    // The benchmark harness reads the in-library fill time from this line.
-    println!("PEER_INFO {}", serde_json::json!({ "fill_s": r.seconds }));
     if print_report {
+        // stdout is the report alone, so that it pipes into a JSON reader; its `seconds` is
+        // the fill time the PEER_INFO line would carry.
         println!("{}", serde_json::to_string_pretty(r).expect("serializable"));
+    } else {
+        // The shared benchmark harness (../shared/eval/bench.py) reads the in-library fill
+        // time from this line.
+        println!("PEER_INFO {}", serde_json::json!({ "fill_s": r.seconds }));
     }
     Ok(())
 }

@@ -58,11 +58,10 @@ fn loops(mesh: &Mesh) -> usize {
     boundary_loops(mesh, &Topology::build(mesh.vertex_count(), &mesh.faces).expect("manifold")).len()
 }
 
-/// The JSON that `--report` prints on stdout (the bench's `PEER_INFO` line left out).
+/// The JSON that `--report` prints on stdout: the whole of stdout, so that it pipes into a JSON
+/// reader (the benchmark's `PEER_INFO` line is printed only without `--report`).
 fn report(out: &Output) -> serde_json::Value {
-    let text = String::from_utf8_lossy(&out.stdout);
-    let json: Vec<&str> = text.lines().filter(|l| !l.starts_with("PEER_INFO")).collect();
-    serde_json::from_str(&json.join("\n")).expect("--report prints JSON")
+    serde_json::from_slice(&out.stdout).expect("with --report, stdout is the report's JSON alone")
 }
 
 fn path_str(p: &Path) -> &str {
@@ -106,6 +105,11 @@ fn the_same_fill_twice_writes_the_same_bytes() {
     for o in [&a, &b] {
         let out = fill(&inp, o, &[]);
         assert!(out.status.success(), "{}", stderr(&out));
+        // Without --report, stdout is the one line the shared benchmark harness reads.
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let info = stdout.strip_prefix("PEER_INFO ").expect("a PEER_INFO line on stdout");
+        let info: serde_json::Value = serde_json::from_str(info.trim_end()).expect("PEER_INFO carries JSON");
+        assert!(info["fill_s"].as_f64().is_some_and(|s| s >= 0.0), "{stdout}");
     }
     assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(), "two runs differ");
 }
