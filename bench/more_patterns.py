@@ -20,7 +20,7 @@ import numpy as np
 here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, here)
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
-from new_surfaces import SIZE, lattice, hex_centres, nearest_distance, write_case  # noqa: E402
+from new_surfaces import SIZE, lattice, hex_centres, nearest_distance, out_dir_arg, write_case  # noqa: E402
 
 AMP = 1.4
 
@@ -67,7 +67,7 @@ def pattern(kind, Q, rng):
 
 
 if __name__ == '__main__':
-    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    dst = out_dir_arg(__doc__)
     cases = [
         ('plane-wood-grain', 'wood-grain', 'stochastic', 6.0),
         ('plane-knurl', 'knurl', 'near-regular', 8.0 / np.sin(np.radians(80))),

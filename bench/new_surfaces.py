@@ -115,8 +115,16 @@ def saddle(Q, a):
     return P, n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
+def out_dir_arg(doc):
+    """The output folder, a case script's one argument; anything else (none, two, an option
+    such as --help) prints the script's usage and exits instead of writing cases there."""
+    if len(sys.argv) != 2 or sys.argv[1].startswith('-'):
+        sys.exit(doc)
+    return sys.argv[1]
+
+
 if __name__ == '__main__':
-    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    dst = out_dir_arg(__doc__)
     cases = [
         ('torus-outer-hex-domes', 'torus', 'hex-domes', 10.0),
         ('torus-inner-ridges', 'torus-inner', 'ridges-35', 12.0),

@@ -21,8 +21,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 here = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, here)
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 import meshlib  # noqa: E402
+from new_surfaces import out_dir_arg  # noqa: E402
 
 SCANS = os.path.join(here, '..', '..', 'shared', 'data', 'scans')
 PLAN = [('armadillo', 4), ('horse', 4), ('nefertiti', 4), ('bunny', 2), ('dragon', 2), ('igea', 2)]
@@ -60,7 +62,7 @@ def is_disk(F):
 
 
 def main():
-    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    dst = out_dir_arg(__doc__)
     template = json.load(open(os.path.join(here, '..', '..', 'shared', 'data', 'cases', 'scan-bunny-flank', 'meta.json')))
     for si, (scan, count) in enumerate(PLAN):
         V, F = meshlib.read_mesh(os.path.join(SCANS, scan + '.ply'))[:2]

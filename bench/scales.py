@@ -24,7 +24,7 @@ here = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(here, '..', '..', 'shared', 'eval'))
 sys.path.insert(0, here)
 import meshlib  # noqa: E402
-from new_surfaces import cut_disk, lattice, pattern  # noqa: E402
+from new_surfaces import cut_disk, lattice, out_dir_arg, pattern  # noqa: E402
 
 AMP = 1.4
 
@@ -80,7 +80,7 @@ if __name__ == '__main__':
     if len(sys.argv) > 2 and sys.argv[1] == '--subdivide':
         subdivided_public(sys.argv[2])
         sys.exit()
-    dst = sys.argv[1] if len(sys.argv) > 1 else sys.exit(__doc__)
+    dst = out_dir_arg(__doc__)
     kinds = ['hex-domes', 'ridges-35', 'egg-crate', 'noise']
     for period in [6.0, 9.0, 12.0, 18.0, 24.0]:
         size = max(110.0, 9 * period)
