@@ -233,11 +233,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
             return;
         }
         Err(e) => {
-            let how = Finish::Retry {
-                error: Problem::from(e).to_json(),
-                run_at: now_ms() + backoff_ms(attempt),
-            };
-            end(&st, &id, attempt, ttl, how, "retried", t0).await;
+            retry(&st, &id, attempt, ttl, Problem::from(e), now_ms(), t0).await;
             return;
         }
     };
@@ -313,11 +309,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 Ok(b) => b,
                 Err(e) => {
                     let _ = tokio::fs::remove_file(&out).await;
-                    let how = Finish::Retry {
-                        error: Problem::from(e).to_json(),
-                        run_at: now + backoff_ms(attempt),
-                    };
-                    end(&st, &id, attempt, ttl, how, "retried", t0).await;
+                    retry(&st, &id, attempt, ttl, Problem::from(e), now, t0).await;
                     return;
                 }
             };
@@ -377,11 +369,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 }
                 Failure::Retry(msg) => {
                     warn!(%msg, "attempt failed; will retry");
-                    let how = Finish::Retry {
-                        error: Problem::internal(msg).to_json(),
-                        run_at: now + backoff_ms(attempt),
-                    };
-                    end(&st, &id, attempt, ttl, how, "retried", t0).await;
+                    retry(&st, &id, attempt, ttl, Problem::internal(msg), now, t0).await;
                 }
             }
         }
@@ -399,11 +387,7 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 "the pipeline task was cancelled".into()
             };
             warn!(%msg, "attempt failed; will retry");
-            let how = Finish::Retry {
-                error: Problem::internal(msg).to_json(),
-                run_at: now + backoff_ms(attempt),
-            };
-            end(&st, &id, attempt, ttl, how, "retried", t0).await;
+            retry(&st, &id, attempt, ttl, Problem::internal(msg), now, t0).await;
         }
     }
 }
@@ -436,6 +420,23 @@ async fn end_quiet(st: &AppState, id: &str, attempt: i64, ttl: i64, how: Finish)
             warn!(error = %e, "could not record the end of the attempt");
             false
         }
+    }
+}
+
+/// Ends an attempt that failed in a way worth retrying: back to the queue after a backoff
+/// (failed when out of attempts). The retry write is refused once a cancel was requested, and
+/// the job then ends canceled: a DELETE answered 202 must stop the job, not see it run again
+/// (and, on its last attempt, end failed).
+async fn retry(st: &AppState, id: &str, attempt: i64, ttl: i64, error: Problem, now: i64, t0: Instant) {
+    let how = Finish::Retry {
+        error: error.to_json(),
+        run_at: now + backoff_ms(attempt),
+    };
+    if end_quiet(st, id, attempt, ttl, how).await {
+        info!(outcome = "retried", "attempt ended");
+        st.metrics.job_finished("retried", t0.elapsed().as_secs_f64());
+    } else {
+        end(st, id, attempt, ttl, Finish::Canceled, "canceled", t0).await;
     }
 }
 

@@ -151,7 +151,8 @@ pub enum Finish {
     Failed {
         error: String,
     },
-    /// A failure worth retrying (panic): `queued` again unless attempts are exhausted.
+    /// A failure worth retrying (panic): `queued` again unless attempts are exhausted; refused
+    /// once a cancel is requested.
     Retry {
         error: String,
         run_at: i64,

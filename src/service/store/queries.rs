@@ -23,22 +23,25 @@ pub(super) const HEARTBEAT: &str = "UPDATE jobs SET lease_expires_at = $1 + $4, 
 pub(super) const SET_INPUT_SUMMARY: &str = "UPDATE jobs SET input_summary = $3 WHERE id = $1 AND attempt = $2 AND state = 'running'";
 /// Running → succeeded, with the result.
 pub(super) const FINISH_SUCCEEDED: &str = "UPDATE jobs SET state = 'succeeded', result_key = $5, result_format = $6, result_bytes = $7, \
-    report = $8, stage_seconds = $9, progress = 1.0, stage = NULL, lease_owner = NULL, \
+    report = $8, stage_seconds = $9, progress = 1.0, stage = NULL, lease_owner = NULL, error = NULL, \
     lease_expires_at = NULL, finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
     WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL";
 /// Running → failed for good.
 pub(super) const FINISH_FAILED: &str = "UPDATE jobs SET state = 'failed', error = $5, lease_owner = NULL, lease_expires_at = NULL, \
     finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
     WHERE id = $2 AND attempt = $3 AND state = 'running'";
-/// Running → queued again after a transient failure, or failed when out of attempts.
+/// Running → queued again after a transient failure, or failed when out of attempts; refused
+/// once a cancel is requested (the worker then ends the job canceled, as DELETE promised,
+/// instead of running it again).
 pub(super) const FINISH_RETRY: &str = "UPDATE jobs SET state = CASE WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
     error = $5, run_at = $6, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, \
     stage = NULL, progress = 0, \
     finished_at = CASE WHEN attempt >= max_attempts THEN $1 ELSE NULL END, \
     expires_at = CASE WHEN attempt >= max_attempts THEN $1 + $4 ELSE NULL END \
-    WHERE id = $2 AND attempt = $3 AND state = 'running'";
-/// Running → canceled (the worker saw the cancel request).
-pub(super) const FINISH_CANCELED: &str = "UPDATE jobs SET state = 'canceled', lease_owner = NULL, lease_expires_at = NULL, \
+    WHERE id = $2 AND attempt = $3 AND state = 'running' AND cancel_requested_at IS NULL";
+/// Running → canceled (the worker saw the cancel request). Success and cancel clear the
+/// `error` an earlier attempt left (a job's `error` says why it failed, and only then).
+pub(super) const FINISH_CANCELED: &str = "UPDATE jobs SET state = 'canceled', error = NULL, lease_owner = NULL, lease_expires_at = NULL, \
     finished_at = $1, updated_at = $1, expires_at = $1 + $4 \
     WHERE id = $2 AND attempt = $3 AND state = 'running'";
 /// Running → queued, the attempt given back (shutdown).
@@ -49,6 +52,7 @@ pub(super) const FINISH_RELEASE: &str = "UPDATE jobs SET state = 'queued', attem
 pub(super) const REQUEST_CANCEL: &str = "UPDATE jobs SET \
     state = CASE WHEN state = 'queued' THEN 'canceled' ELSE state END, \
     finished_at = CASE WHEN state = 'queued' THEN $1 ELSE finished_at END, \
+    error = CASE WHEN state = 'queued' THEN NULL ELSE error END, \
     expires_at = CASE WHEN state = 'queued' THEN $1 + $3 ELSE expires_at END, \
     cancel_requested_at = COALESCE(cancel_requested_at, $1), updated_at = $1 \
     WHERE id = $2 AND state IN ('queued', 'running') RETURNING state";
@@ -56,7 +60,7 @@ pub(super) const REQUEST_CANCEL: &str = "UPDATE jobs SET \
 pub(super) const REAP: &str = "UPDATE jobs SET \
     state = CASE WHEN cancel_requested_at IS NOT NULL THEN 'canceled' \
     WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-    error = CASE WHEN cancel_requested_at IS NULL AND attempt >= max_attempts THEN $3 ELSE error END, \
+    error = CASE WHEN cancel_requested_at IS NOT NULL THEN NULL WHEN attempt >= max_attempts THEN $3 ELSE error END, \
     finished_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 ELSE NULL END, \
     expires_at = CASE WHEN cancel_requested_at IS NOT NULL OR attempt >= max_attempts THEN $1 + $2 ELSE NULL END, \
     run_at = $1, lease_owner = NULL, lease_expires_at = NULL, updated_at = $1, stage = NULL, progress = 0 \
