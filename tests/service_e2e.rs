@@ -254,6 +254,12 @@ async fn bad_uploads_get_their_problem(db: Db) {
         .assert_problem(404, "not-found");
     api.get("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
     api.delete("/v1/jobs/not-a-uuid").await.assert_problem(404, "not-found");
+    // a segment that is not UTF-8 once decoded names no job either (axum alone answers it
+    // with a plain-text 400)
+    for path in ["/v1/jobs/%FF", "/v1/jobs/%FF/result"] {
+        api.get(path).await.assert_problem(404, "not-found");
+    }
+    api.delete("/v1/jobs/%C3%28").await.assert_problem(404, "not-found");
     api.get("/v1/jobs?state=done").await.assert_problem(400, "bad-request");
     api.get("/v1/jobs?limit=0").await.assert_problem(400, "bad-request");
     api.get("/v1/jobs?cursor=xyz").await.assert_problem(400, "bad-request");
@@ -671,7 +677,7 @@ fn openapi_fill_params_cover_every_field() {
 /// process exits.
 fn sigterm_lets_a_running_job_finish_within_the_grace_period(db: Db) {
     let dir = tempfile::tempdir().unwrap();
-    let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "60"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "300")];
+    let env = [("MESHMEND_SHUTDOWN_GRACE_SECONDS", "60"), ("MESHMEND_DEBUG_STAGE_DELAY_MS", "1000")];
     let server = ChildServer::start_env(dir.path(), &with_db(&db, &env));
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let id = rt.block_on(async {
@@ -679,9 +685,28 @@ fn sigterm_lets_a_running_job_finish_within_the_grace_period(db: Db) {
         let r = api.submit(to_ply(&holes_grid()), "g.ply", Some(SMOOTH)).await;
         let id = r.json()["id"].as_str().unwrap().to_string();
         api.poll_until(&id, "running", |j| j["state"] == "running").await;
+        // While the job finishes, the API still answers: readiness fails, uploads are turned
+        // away with a reason, and the job can be polled.
+        server.send_sigterm();
+        let mut ready = 200;
+        for _ in 0..200 {
+            ready = api.get("/readyz").await.status;
+            if ready == 503 {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        }
+        assert_eq!(ready, 503, "/readyz still ready after SIGTERM");
+        let p = api
+            .submit(to_ply(&holes_grid()), "late.ply", Some(SMOOTH))
+            .await
+            .assert_problem(503, "shutting-down");
+        assert!(p["retry_after"].as_u64().is_some(), "{p}");
+        let j = api.get(&format!("/v1/jobs/{id}")).await.json();
+        assert_eq!(j["state"], "running", "{j:#}");
         id
     });
-    assert!(server.terminate(), "clean exit on SIGTERM");
+    assert!(server.wait(), "clean exit on SIGTERM");
     let server = ChildServer::start_env(dir.path(), &with_db(&db, &[]));
     rt.block_on(async {
         let api = Api::new(&server.base);
@@ -886,6 +911,36 @@ async fn store_fences_stale_attempts(db: Db) {
         }
     }
     assert_eq!(claimed.len(), 4, "every queued job claimed once");
+
+    // A retried attempt's error does not outlive the attempt that succeeds.
+    let retry = || Finish::Retry {
+        error: r#"{"code":"internal"}"#.into(),
+        run_at: 10_200,
+    };
+    let r = "0190b1d2-0000-7000-8000-000000000010";
+    assert!(inserted(s.insert(new(r), 10).await.unwrap()));
+    assert_eq!(s.claim(10_000, "w1", 1_000).await.unwrap().unwrap().id, r);
+    assert!(s.finish(r, 1, 10_100, 10, retry()).await.unwrap());
+    let j = s.get(r).await.unwrap().unwrap();
+    assert_eq!((j.state.as_str(), j.error.is_some()), ("queued", true));
+    assert_eq!(s.claim(10_300, "w1", 1_000).await.unwrap().unwrap().attempt, 2);
+    assert!(s.finish(r, 2, 10_400, 10, ok("second")).await.unwrap());
+    let j = s.get(r).await.unwrap().unwrap();
+    assert_eq!((j.state.as_str(), j.error.as_deref()), ("succeeded", None));
+    // Once a cancel is requested, a retryable failure is refused (the worker then ends the job
+    // canceled) instead of queueing the job to run again.
+    let rc = "0190b1d2-0000-7000-8000-000000000011";
+    assert!(inserted(s.insert(new(rc), 10).await.unwrap()));
+    assert_eq!(s.claim(11_000, "w1", 1_000).await.unwrap().unwrap().id, rc);
+    assert!(matches!(
+        s.request_cancel(rc, 11_100, 10).await.unwrap(),
+        store::Cancel::Requested(_)
+    ));
+    assert!(!s.finish(rc, 1, 11_200, 10, retry()).await.unwrap(), "retry after a cancel request");
+    assert_eq!(s.get(rc).await.unwrap().unwrap().state, "running");
+    assert!(s.finish(rc, 1, 11_200, 10, Finish::Canceled).await.unwrap());
+    let j = s.get(rc).await.unwrap().unwrap();
+    assert_eq!((j.state.as_str(), j.error.as_deref()), ("canceled", None));
 }
 
 const PORTAL: &str = "portal-token-0123456789";

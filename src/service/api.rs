@@ -8,6 +8,7 @@ use std::time::Instant;
 use axum::Router;
 use axum::body::Body;
 use axum::extract::multipart::{Multipart, MultipartRejection};
+use axum::extract::rejection::PathRejection;
 use axum::extract::{DefaultBodyLimit, Extension, MatchedPath, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::{self, Next};
@@ -243,6 +244,13 @@ fn valid_id(id: &str) -> bool {
 
 /// The job `id` if it exists and `caller` may see it; another key's job is a 404 like a
 /// missing one (its existence is not revealed).
+/// The `{id}` of a job path. A segment that is not UTF-8 once percent-decoded (`/v1/jobs/%FF`)
+/// names no job: 404 problem+json like any unknown id, not axum's plain-text 400.
+fn job_id(p: Result<Path<String>, PathRejection>) -> Result<String, Problem> {
+    p.map(|Path(id)| id)
+        .map_err(|_| Problem::not_found("no job with that id (the path segment is not UTF-8)"))
+}
+
 async fn load_job(st: &AppState, id: &str, caller: &Caller) -> Result<JobRow, Problem> {
     if !valid_id(id) {
         return Err(Problem::not_found(format!("no job `{id}`")));
@@ -639,7 +647,8 @@ fn queue_full(queued: i64) -> Problem {
 
 // ---- read, list, cancel -----------------------------------------------------------------
 
-async fn get_job(State(st): State<AppState>, Extension(caller): Extension<Caller>, Path(id): Path<String>) -> ApiResult {
+async fn get_job(State(st): State<AppState>, Extension(caller): Extension<Caller>, id: Result<Path<String>, PathRejection>) -> ApiResult {
+    let id = job_id(id)?;
     let j = load_job(&st, &id, &caller).await?;
     let mut resp = json_response(StatusCode::OK, &job_json(&j));
     if matches!(j.state.as_str(), "queued" | "running") {
@@ -695,7 +704,12 @@ async fn list_jobs(
     Ok(json_response(StatusCode::OK, &json!({ "jobs": jobs, "next_cursor": next })))
 }
 
-async fn delete_job(State(st): State<AppState>, Extension(caller): Extension<Caller>, Path(id): Path<String>) -> ApiResult {
+async fn delete_job(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    id: Result<Path<String>, PathRejection>,
+) -> ApiResult {
+    let id = job_id(id)?;
     load_job(&st, &id, &caller).await?;
     let ttl = st.cfg.result_ttl.as_millis() as i64;
     let now = now_ms();
@@ -746,10 +760,11 @@ fn download_name(input_name: Option<&str>, ext: &str) -> String {
 async fn get_result(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
-    Path(id): Path<String>,
+    id: Result<Path<String>, PathRejection>,
     headers: HeaderMap,
     q: Result<Query<HashMap<String, String>>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult {
+    let id = job_id(id)?;
     let Query(q) = q.map_err(|e| Problem::new(Kind::BadRequest, format!("bad query string: {e}")))?;
     let j = load_job(&st, &id, &caller).await?;
     let want = match q.get("format") {
@@ -807,17 +822,31 @@ async fn get_result(
         let out2 = out.clone();
         let binary = FillParams::from_json(&j.params).map(|p| p.output.binary).unwrap_or(true);
         let max_vertices = usize::MAX / 8;
-        let converted = tokio::task::spawn_blocking(move || -> Result<(), Problem> {
+        // The scratch file's guard lives in the blocking task and comes back with its result:
+        // when this handler is dropped mid-conversion (the client hung up), the task still
+        // runs to its end and the guard, dropped with the unclaimed result, removes the file.
+        let converted = tokio::task::spawn_blocking(move || -> Result<Scratch, Problem> {
+            let guard = Scratch(Some(out2.clone()));
             let mesh = crate::mesh::io::read_path(src.path(), &meshes::limits(max_vertices))
                 .map_err(|e| Problem::internal(format!("reading the result: {e}")))?;
-            crate::mesh::io::write_path(&mesh, &out2, format, &crate::mesh::io::WriteOptions { binary })
-                .map_err(|e| Problem::new(Kind::BadRequest, format!("the result cannot be written as {ext}: {e}")))
+            crate::mesh::io::write_path(&mesh, &out2, format, &crate::mesh::io::WriteOptions { binary }).map_err(|e| match e {
+                // a full disk is the server's trouble, not the request's
+                crate::mesh::io::MeshIoError::Io(e) => Problem::internal(format!("writing the {ext} conversion: {e}")),
+                e => Problem::new(Kind::BadRequest, format!("the result cannot be written as {ext}: {e}")),
+            })?;
+            Ok(guard)
         })
         .await
         .map_err(|e| Problem::internal(format!("conversion task: {e}")))?;
-        let _guard = Scratch(Some(out.clone()));
-        converted?;
+        let _guard = converted?;
         st.blobs.put_file(&key, &out).await?;
+        // A DELETE or the expiry sweep may have removed the job's files while the conversion
+        // ran; the put above then made the folder again, and a purged job is never swept
+        // again: take the conversion back out.
+        if load_job(&st, &id, &caller).await.map(|j| j.purged_at.is_some()).unwrap_or(true) {
+            let _ = st.blobs.delete_prefix(&key).await;
+            return Err(Problem::new(Kind::ResultGone, "the result expired or was deleted"));
+        }
     }
     let reader = st.blobs.open(&key).await.map_err(|e| match e {
         blobs::BlobError::NotFound(_) => Problem::new(Kind::ResultGone, "the result expired or was deleted"),

@@ -211,9 +211,12 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
                 grace_seconds = grace.as_secs(),
                 "shutting down"
             );
+            // The API keeps answering while running jobs finish: uploads get `503
+            // shutting-down` with Retry-After, /readyz fails (a load balancer drains this
+            // replica), and clients can still poll their jobs and download results. Closing
+            // the listener at once refused every connection for the whole grace period.
             st.accepting.store(false, Ordering::SeqCst);
             stop_claims.cancel();
-            http_stop.cancel();
             let mut pool = pool;
             tokio::select! {
                 _ = &mut pool => {}
@@ -226,6 +229,7 @@ pub async fn start(cfg: Config) -> Result<Server, String> {
                 }
             }
             let _ = reaper.await;
+            http_stop.cancel();
             // Open uploads or downloads get a little longer, then the process goes anyway.
             let _ = tokio::time::timeout(Duration::from_secs(5), server).await;
             info!("stopped");

@@ -305,7 +305,13 @@ impl ChildServer {
     }
 
     /// SIGTERM, then wait for the process to exit; returns whether it exited successfully.
-    pub fn terminate(mut self) -> bool {
+    pub fn terminate(self) -> bool {
+        self.send_sigterm();
+        self.wait()
+    }
+
+    /// SIGTERM without waiting (the server shuts down while the test talks to it).
+    pub fn send_sigterm(&self) {
         let pid = self.child.id().to_string();
         let ok = Command::new("kill")
             .args(["-TERM", &pid])
@@ -313,6 +319,10 @@ impl ChildServer {
             .map(|s| s.success())
             .unwrap_or(false);
         assert!(ok, "kill -TERM failed");
+    }
+
+    /// Waits for the process to exit; returns whether it exited successfully.
+    pub fn wait(mut self) -> bool {
         self.child.wait().map(|s| s.success()).unwrap_or(false)
     }
 }
