@@ -395,12 +395,18 @@ async fn queue_depth_limit_answers_503_with_retry_after(db: Db) {
         .unwrap()
         .to_string();
     api.poll_until(&a, "running", |j| j["state"] == "running").await;
-    let b = api.submit(body.clone(), "b.ply", Some(SMOOTH)).await;
+    let key = [("idempotency-key", "b-upload")];
+    let b = api.submit_with(body.clone(), "b.ply", Some(SMOOTH), &key).await;
     assert_eq!(b.status, 202);
     let c = api.submit(body.clone(), "c.ply", Some(SMOOTH)).await;
     let p = c.assert_problem(503, "queue-full");
     assert!(p["retry_after"].as_u64().is_some());
     assert!(c.header("retry-after").is_some());
+    // A retry of the accepted upload is answered with its job, full queue or not.
+    let again = api.submit_with(body.clone(), "b.ply", Some(SMOOTH), &key).await;
+    assert_eq!(again.status, 202, "{}", String::from_utf8_lossy(&again.body));
+    assert_eq!(again.json()["id"], b.json()["id"]);
+    assert_eq!(again.header("idempotent-replayed").as_deref(), Some("true"));
     // 503 is the intended backpressure answer here, not a server error; clear it.
     api.statuses.lock().unwrap().clear();
     for id in [a, b.json()["id"].as_str().unwrap().to_string()] {

@@ -381,14 +381,20 @@ async fn submit_inner(
     received: &mut u64,
 ) -> ApiResult {
     let cfg = &st.cfg;
-    if !st.accepting.load(Ordering::SeqCst) {
+    let idem = idempotency_key(headers)?;
+    // A retried upload whose first try was accepted is answered with that job whatever the
+    // queue or the server's state (the insert finds it); only new jobs are turned away here.
+    let replay = match &idem {
+        Some(k) => st.store.has_idempotency_key(&caller.name, k).await?,
+        None => false,
+    };
+    if !replay && !st.accepting.load(Ordering::SeqCst) {
         return Err(Problem::new(
             Kind::ShuttingDown,
             "the server is shutting down; retry on another instance or later",
         )
         .with_retry_after(5));
     }
-    let idem = idempotency_key(headers)?;
     let max_upload = caller.max_upload.map_or(cfg.max_upload_bytes, |k| k.min(cfg.max_upload_bytes));
     let mut mp = mp.map_err(|e| {
         Problem::new(
@@ -411,7 +417,7 @@ async fn submit_inner(
         return Err(too_large());
     }
     let queued = st.store.count_queued().await?;
-    if queued as u64 >= cfg.max_queue_depth {
+    if !replay && queued as u64 >= cfg.max_queue_depth {
         drain(&mut mp, DRAIN_CAP).await;
         return Err(queue_full(queued));
     }

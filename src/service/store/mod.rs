@@ -184,6 +184,10 @@ pub trait JobStore: Send + Sync + 'static {
 
     fn get<'a>(&'a self, id: &'a str) -> BoxFuture<'a, StoreResult<Option<JobRow>>>;
 
+    /// Whether the owner has a job with this idempotency key (a retried upload, which is
+    /// answered with that job even while new jobs are refused).
+    fn has_idempotency_key<'a>(&'a self, owner: &'a str, key: &'a str) -> BoxFuture<'a, StoreResult<bool>>;
+
     /// Jobs newest first, of one owner (all with `None`), optionally in one state, strictly
     /// older than the job `before`.
     fn list<'a>(

@@ -120,6 +120,18 @@ impl JobStore for PgStore {
         })
     }
 
+    fn has_idempotency_key<'a>(&'a self, owner: &'a str, key: &'a str) -> BoxFuture<'a, StoreResult<bool>> {
+        Box::pin(async move {
+            let n: i64 = sqlx::query(queries::HAS_IDEMPOTENCY_KEY)
+                .bind(owner)
+                .bind(key)
+                .fetch_one(&self.pool)
+                .await?
+                .try_get("n")?;
+            Ok(n > 0)
+        })
+    }
+
     fn get<'a>(&'a self, id: &'a str) -> BoxFuture<'a, StoreResult<Option<JobRow>>> {
         Box::pin(async move {
             let q = sql(format!("SELECT {COLUMNS} FROM jobs WHERE id = $1"));

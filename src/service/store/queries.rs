@@ -10,6 +10,8 @@ pub(super) const COLUMNS: &str = "id, state, stage, progress, attempt, max_attem
 pub(super) const INSERT_JOB: &str = "INSERT INTO jobs (id, state, progress, attempt, max_attempts, run_at, params, \
     input_key, input_name, input_format, input_bytes, input_summary, created_at, updated_at, owner, idempotency_key, \
     request_fingerprint) VALUES ($1, 'queued', 0, 0, $2, $3, $4, $5, $6, $7, $8, $9, $3, $3, $10, $11, $12)";
+/// An owner's job with an idempotency key.
+pub(super) const HAS_IDEMPOTENCY_KEY: &str = "SELECT COUNT(*) AS n FROM jobs WHERE owner = $1 AND idempotency_key = $2";
 /// Queued jobs.
 pub(super) const COUNT_QUEUED: &str = "SELECT COUNT(*) AS n FROM jobs WHERE state = 'queued'";
 /// An owner's queued and running jobs.
