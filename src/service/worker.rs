@@ -321,7 +321,17 @@ async fn run_job(st: AppState, job: Claimed, abort: CancellationToken) {
                 report: done.report.to_string(),
                 stage_seconds: stage_json,
             };
-            match st.store.finish(&id, attempt, now, ttl, how).await {
+            // A database error here would leave the job running until its lease expired, and
+            // on the last attempt the reaper would then fail it and delete the finished result:
+            // a transient error gets three more tries within the lease.
+            let mut recorded = st.store.finish(&id, attempt, now, ttl, how.clone()).await;
+            for delay_ms in [250, 1_000, 4_000] {
+                let Err(e) = &recorded else { break };
+                warn!(error = %e, "could not record success; trying again");
+                tokio::time::sleep(Duration::from_millis(delay_ms)).await;
+                recorded = st.store.finish(&id, attempt, now, ttl, how.clone()).await;
+            }
+            match recorded {
                 Ok(true) => {
                     info!(seconds = t0.elapsed().as_secs_f64(), "succeeded");
                     st.metrics.job_finished("succeeded", t0.elapsed().as_secs_f64());
