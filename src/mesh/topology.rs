@@ -83,36 +83,25 @@ impl Topology {
         let nhe = faces.len() * 3;
         let mut opposite = vec![NONE; nhe];
         // Vertex by vertex, each outgoing half-edge a→b is matched against a's own targets
-        // (a second a→b is an orientation clash or a third face) and b's (the twin b→a). The
-        // targets lie next to the half-edges, so the scans stay in cache: O(Σ valence²) small
-        // contiguous compares instead of random face lookups.
+        // (a second a→b is an orientation clash or a third face) and b's (the twin b→a), looked
+        // up in the per-vertex lists sorted by target: O(log valence) per half-edge, so that
+        // one vertex shared by a million faces (a big polygon's fan, a crafted file) costs
+        // no more than a million ordinary vertices. (A linear scan of both rings was
+        // O(Σ valence²): 10¹² compares for that fan.)
         for a in 0..vertex_count as u32 {
-            let (hs_a, ts_a) = out.of(a);
-            for (k, &h) in hs_a.iter().enumerate() {
+            let hs_a = out.of(a).0;
+            for &h in hs_a {
                 if opposite[h as usize] != NONE {
                     // matched from its twin's side, where the same counts were checked
                     continue;
                 }
-                let b = ts_a[k];
-                let mut same = 0usize;
-                let mut twin = NONE;
-                for (j, &t) in ts_a.iter().enumerate() {
-                    if t == b {
-                        same += 1;
-                        if j != k && twin == NONE {
-                            twin = hs_a[j];
-                        }
-                    }
-                }
-                let (hs_b, ts_b) = out.of(b);
-                let mut opp = NONE;
-                let mut twins = 0usize;
-                for (j, &t) in ts_b.iter().enumerate() {
-                    if t == a {
-                        twins += 1;
-                        opp = hs_b[j];
-                    }
-                }
+                let b = faces[h as usize / 3][(h as usize % 3 + 1) % 3];
+                let run_a = out.with_target(a, b);
+                let same = run_a.len();
+                let twin = run_a.iter().map(|&(_, g)| g).find(|&g| g != h).unwrap_or(NONE);
+                let run_b = out.with_target(b, a);
+                let twins = run_b.len();
+                let opp = run_b.last().map_or(NONE, |&(_, g)| g);
                 if same + twins > 2 {
                     return Err(TopologyError::NonManifoldEdge {
                         a: a.min(b),
@@ -305,10 +294,10 @@ fn he_ends(faces: &[[u32; 3]], h: usize) -> (u32, u32) {
 /// Outgoing half-edges per vertex in CSR form (counting sort over half-edge origins).
 struct OutgoingLists {
     offsets: Vec<u32>,
-    /// Outgoing half-edges, grouped by start vertex.
+    /// Outgoing half-edges, grouped by start vertex, in face order.
     items: Vec<u32>,
-    /// End vertex of each entry of `items`.
-    targets: Vec<u32>,
+    /// The same groups as (end vertex, half-edge), each sorted.
+    by_target: Vec<(u32, u32)>,
 }
 
 impl OutgoingLists {
@@ -324,27 +313,46 @@ impl OutgoingLists {
         }
         let mut fill = offsets.clone();
         let mut items = vec![0u32; faces.len() * 3];
-        let mut targets = vec![0u32; faces.len() * 3];
+        let mut by_target = vec![(0u32, 0u32); faces.len() * 3];
         for (fi, f) in faces.iter().enumerate() {
             for (i, &v) in f.iter().enumerate() {
                 let slot = fill[v as usize] as usize;
                 items[slot] = (3 * fi + i) as u32;
-                targets[slot] = f[(i + 1) % 3];
+                by_target[slot] = (f[(i + 1) % 3], (3 * fi + i) as u32);
                 fill[v as usize] += 1;
             }
         }
-        OutgoingLists { offsets, items, targets }
+        for v in 0..vertex_count {
+            by_target[offsets[v] as usize..offsets[v + 1] as usize].sort_unstable();
+        }
+        OutgoingLists { offsets, items, by_target }
     }
-    /// The outgoing half-edges of `v` and their end vertices.
-    fn of(&self, v: u32) -> (&[u32], &[u32]) {
-        let r = self.offsets[v as usize] as usize..self.offsets[v as usize + 1] as usize;
-        (&self.items[r.clone()], &self.targets[r])
+    fn range(&self, v: u32) -> std::ops::Range<usize> {
+        self.offsets[v as usize] as usize..self.offsets[v as usize + 1] as usize
+    }
+    /// The outgoing half-edges of `v` (in face order) and, sorted, their (end, half-edge)
+    /// pairs.
+    fn of(&self, v: u32) -> (&[u32], &[(u32, u32)]) {
+        let r = self.range(v);
+        (&self.items[r.clone()], &self.by_target[r])
+    }
+    /// The (end, half-edge) pairs of `v`'s outgoing half-edges that end at `t`.
+    fn with_target(&self, v: u32, t: u32) -> &[(u32, u32)] {
+        let sorted = self.of(v).1;
+        let lo = sorted.partition_point(|&(x, _)| x < t);
+        let hi = lo + sorted[lo..].partition_point(|&(x, _)| x == t);
+        &sorted[lo..hi]
     }
 }
 
 /// Number of fans among the outgoing half-edges `list` of one vertex.
 fn count_fans(list: &[u32], opposite: &[u32]) -> usize {
     let mut seen = vec![false; list.len()];
+    // half-edge → its index in `list`, by binary search (a linear search per step was
+    // quadratic in the valence)
+    let mut index: Vec<(u32, usize)> = list.iter().copied().zip(0..).collect();
+    index.sort_unstable();
+    let position = |h: u32| index.binary_search_by_key(&h, |&(g, _)| g).ok().map(|i| index[i].1);
     let mut fans = 0;
     for i in 0..list.len() {
         if seen[i] {
@@ -354,7 +362,7 @@ fn count_fans(list: &[u32], opposite: &[u32]) -> usize {
         // Walk both directions from list[i], marking members of this fan.
         let mut stack = vec![list[i]];
         while let Some(h) = stack.pop() {
-            let Some(k) = list.iter().position(|&g| g == h) else { continue };
+            let Some(k) = position(h) else { continue };
             if seen[k] {
                 continue;
             }
@@ -450,4 +458,57 @@ pub fn orient_faces(vertex_count: usize, faces: &mut [[u32; 3]]) -> Result<usize
         }
     }
     Ok(flipped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fan of `n` triangles around vertex 0, rim vertices `first..first + n` (closed: the
+    /// last triangle joins the rim's ends, a disk with the centre interior).
+    fn fan(n: u32, first: u32, closed: bool) -> Vec<[u32; 3]> {
+        let m = if closed { n } else { n - 1 };
+        (0..m).map(|i| [0, first + i, first + (i + 1) % n]).collect()
+    }
+
+    #[test]
+    fn a_vertex_of_large_valence_builds_and_walks() {
+        // One vertex shared by 60,000 triangles (a big polygon's fan triangulation).
+        let n = 60_000;
+        let faces = fan(n, 1, true);
+        let t = Topology::build(n as usize + 1, &faces).expect("a closed fan is a disk");
+        assert!(!t.is_boundary_vertex(0));
+        assert_eq!(t.outgoing(0).count(), n as usize);
+        assert!((1..=n).all(|v| t.is_boundary_vertex(v)));
+        for h in 0..faces.len() as u32 * 3 {
+            let o = t.opposite(h);
+            assert!(o == NONE || t.opposite(o) == h, "twins pair up");
+        }
+    }
+
+    #[test]
+    fn defects_at_a_vertex_of_large_valence_are_still_found() {
+        let n = 30_000;
+        // two fans sharing only their centre: a bow-tie
+        let mut faces = fan(n, 1, false);
+        faces.extend(fan(n, n + 1, false));
+        match Topology::build(2 * n as usize + 1, &faces) {
+            Err(TopologyError::NonManifoldVertex { vertex: 0, fans: 2 }) => {}
+            other => panic!("expected a bow-tie at vertex 0, got {other:?}"),
+        }
+        // a third face on a spoke of the fan
+        let mut faces = fan(n, 1, true);
+        faces.push([0, 5, n + 1]);
+        match Topology::build(n as usize + 2, &faces) {
+            Err(TopologyError::NonManifoldEdge { a: 0, b: 5, faces: 3 }) => {}
+            other => panic!("expected a three-face edge 0–5, got {other:?}"),
+        }
+        // one face turned over
+        let mut faces = fan(n, 1, true);
+        faces[100].swap(1, 2);
+        assert!(matches!(
+            Topology::build(n as usize + 1, &faces),
+            Err(TopologyError::InconsistentOrientation { .. })
+        ));
+    }
 }
