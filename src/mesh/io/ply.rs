@@ -432,16 +432,25 @@ impl Builder {
         Ok(idx as u32)
     }
 
-    /// Fan-triangulates `self.poly`.
-    fn emit_polygon(&mut self) -> Result<(), MeshIoError> {
-        let n = self.poly.len();
-        if self.faces.len() + (n - 2) > self.max_faces {
+    /// Whether a polygon of `corners` (≥ 3) corners still fits the triangle limit; checked as
+    /// soon as its count is read, so that a huge declared polygon fails before its indices
+    /// are gathered (they were gathered first: gigabytes for a count of 2³¹).
+    fn check_polygon(&self, corners: u64) -> Result<(), MeshIoError> {
+        let declared = self.faces.len() as u64 + corners.saturating_sub(2);
+        if declared > self.max_faces as u64 {
             return Err(MeshIoError::LimitExceeded {
                 element: "triangle",
-                declared: (self.faces.len() + n - 2) as u64,
+                declared,
                 limit: self.max_faces,
             });
         }
+        Ok(())
+    }
+
+    /// Fan-triangulates `self.poly`.
+    fn emit_polygon(&mut self) -> Result<(), MeshIoError> {
+        let n = self.poly.len();
+        self.check_polygon(n as u64)?;
         let p0 = self.poly[0];
         for i in 1..n - 1 {
             self.faces.push([p0, self.poly[i], self.poly[i + 1]]);
@@ -601,6 +610,7 @@ fn read_binary_body<R: Read, const BIG: bool>(input: &mut Input<R>, plan: &Plan,
                                         location: Location::Byte(off),
                                     });
                                 }
+                                b.check_polygon(k as u64)?;
                                 let isz = size_of(f.kind);
                                 b.poly.clear();
                                 let total = k as u64 * isz as u64;
@@ -758,6 +768,7 @@ fn read_ascii_body<R: Read>(input: &mut Input<R>, plan: &Plan, b: &mut Builder) 
                                     location: loc,
                                 });
                             }
+                            b.check_polygon(k as u64)?;
                             b.poly.clear();
                         } else if k < 0 {
                             return Err(syntax(format!("{} {i}: negative list length {k}", e.name)));
