@@ -8,13 +8,12 @@
 //!
 //! Binary is told from ascii by the size equation `84 + 50·n` when the size is known (a
 //! binary header may itself start with `solid`), otherwise by whether the start is text
-//! beginning with `solid`. Binary coordinates are `f32`; ascii coordinates are parsed and
+//! (UTF-8, a byte-order mark allowed) beginning with `solid`. Binary coordinates are `f32`; ascii coordinates are parsed and
 //! written as `f64` (shortest round-trip text), so an ascii STL keeps full precision.
 //! Facet normals are ignored when reading and recomputed from the corners when writing;
 //! the binary attribute word is ignored and written as 0. STL has no vertex properties.
 
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 use std::io::{Read, Write};
 
 use super::input::{Input, excerpt, token_str, tokens};
@@ -29,12 +28,27 @@ fn count_field(first: &[u8]) -> Option<u32> {
     Some(u32::from_le_bytes(b))
 }
 
+const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
+
 fn starts_with_solid(first: &[u8]) -> bool {
-    first.trim_ascii_start().starts_with(b"solid")
+    first
+        .strip_prefix(UTF8_BOM)
+        .unwrap_or(first)
+        .trim_ascii_start()
+        .starts_with(b"solid")
 }
 
+/// Whether these bytes read as text: UTF-8 (the window may end inside a character) without
+/// control characters other than whitespace. A solid named `Würfel` or a byte-order mark is
+/// text (ASCII alone sent such files to the binary reader, which read part of the name as a
+/// triangle count of hundreds of millions); a binary header's count and `f32` data are not.
 fn is_text(bytes: &[u8]) -> bool {
-    bytes.iter().all(|&b| b.is_ascii_graphic() || b.is_ascii_whitespace())
+    let valid = match std::str::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) if e.error_len().is_none() => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
+        Err(_) => return false,
+    };
+    valid.chars().all(|c| !c.is_control() || c.is_ascii_whitespace())
 }
 
 /// Whether these first bytes (and total size, if known) are a binary STL.
@@ -56,35 +70,12 @@ fn is_binary(first: &[u8], total: Option<u64>) -> bool {
     !(starts_with_solid(first) && is_text(first))
 }
 
-/// Hash for welding: FxHash-style mixing with a finalizer, because coordinates converted
-/// from `f32` have 29 zero low bits that a plain multiplicative hash leaves in the bucket bits.
-#[derive(Default)]
-struct WeldHasher(u64);
-
-impl Hasher for WeldHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    #[inline]
-    fn write_u64(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    #[inline]
-    fn finish(&self) -> u64 {
-        // murmur3 fmix64
-        let mut h = self.0;
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-        h ^= h >> 33;
-        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-        h ^ (h >> 33)
-    }
-}
-
 struct Welder {
-    map: HashMap<(u64, u64, u64), u32, BuildHasherDefault<WeldHasher>>,
+    /// Corner bits → vertex. The standard library's keyed SipHash, seeded per map: a fixed
+    /// hash let a crafted file send every corner to one bucket (a quadratic weld; the keys
+    /// are coordinates the file chooses bit by bit). Vertex numbers follow first appearance,
+    /// not the map, so the output does not depend on the seed.
+    map: HashMap<(u64, u64, u64), u32>,
     positions: Vec<Vec3>,
     faces: Vec<[u32; 3]>,
     max_vertices: usize,
@@ -95,7 +86,7 @@ impl Welder {
         // A closed surface has about half as many vertices as triangles.
         let v = triangles / 2 + 16;
         Welder {
-            map: HashMap::with_capacity_and_hasher(v, Default::default()),
+            map: HashMap::with_capacity(v),
             positions: Vec::with_capacity(v),
             faces: Vec::with_capacity(triangles),
             max_vertices,
@@ -143,6 +134,10 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
     if is_binary(first, total) {
         read_binary(input, limits)
     } else {
+        // an editor's byte-order mark is not a keyword
+        if first.starts_with(UTF8_BOM) {
+            input.skip(UTF8_BOM.len() as u64)?;
+        }
         read_ascii(input, limits)
     }
 }
