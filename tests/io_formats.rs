@@ -960,3 +960,51 @@ fn shared_scans_load_and_convert_bit_exactly() {
         }
     }
 }
+
+#[test]
+fn ascii_stl_with_a_byte_order_mark_or_a_non_ascii_name_is_ascii() {
+    let plain = std::fs::read(data("two_triangles_ascii.stl")).unwrap();
+    let want = read_bytes(&plain, None, &limits()).unwrap();
+    let text = String::from_utf8(plain.clone()).unwrap();
+    let bom = [b"\xef\xbb\xbf".as_slice(), &plain].concat();
+    let named = text.replacen("solid square", "solid Würfel — Ætna", 1).into_bytes();
+    for (what, bytes) in [("byte-order mark", &bom), ("non-ASCII name", &named)] {
+        assert!(bytes.len() > 84, "long enough to hold a binary header and count");
+        for size in [Some(bytes.len() as u64), None] {
+            assert_eq!(detect_format(bytes, size), Some(Format::Stl), "{what}");
+        }
+        assert_eq!(read_bytes(bytes, None, &limits()).unwrap(), want, "{what}, size known");
+        assert_eq!(read_from(bytes.as_slice(), None, &limits()).unwrap(), want, "{what}, streamed");
+    }
+}
+
+#[test]
+fn a_huge_declared_polygon_fails_at_its_count() {
+    // One face declaring 2³¹ − 1 corners and holding none: the triangle limit refuses it as
+    // soon as the count is read (the indices were read one by one first, and here the
+    // input ran out; with 8 GiB of them present memory grew that far).
+    let mut ply = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint uint vertex_indices\nend_header\n".to_vec();
+    ply.extend(std::iter::repeat_n(0u8, 36));
+    ply.extend_from_slice(&0x7fff_ffffu32.to_le_bytes());
+    ply.extend_from_slice(&[0u8; 64]);
+    match read_bytes(&ply, None, &limits()) {
+        Err(MeshIoError::LimitExceeded {
+            element: "triangle",
+            declared,
+            ..
+        }) => assert_eq!(declared, 0x7fff_fffd),
+        other => panic!("expected the triangle limit, got {other:?}"),
+    }
+    let ascii = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uint uint vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n2147483647 0 1 2\n";
+    assert!(matches!(
+        read_bytes(ascii.as_bytes(), None, &limits()),
+        Err(MeshIoError::LimitExceeded { element: "triangle", .. })
+    ));
+}
+
+#[test]
+fn binary_off_is_named_unsupported() {
+    let e = err(b"OFF BINARY\n\0\0\0\x03\0\0\0\x01\0\0\0\0", Some(Format::Off));
+    assert!(matches!(e, MeshIoError::Unsupported { .. }), "{e:?}");
+    assert!(e.to_string().contains("binary OFF"), "{e}");
+}

@@ -64,6 +64,14 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
         });
     }
     let rest: Vec<Vec<u8>> = toks.map(|t| t.to_vec()).collect();
+    if rest.first().is_some_and(|t| t.eq_ignore_ascii_case(b"BINARY")) {
+        // `OFF BINARY` (Geomview's binary OFF) is a variant like the coloured ones, not a
+        // counts line whose first value is not a number
+        return Err(MeshIoError::Unsupported {
+            format: F,
+            message: "binary OFF (only plain text OFF is read)".into(),
+        });
+    }
     let (counts, cno): (Vec<Vec<u8>>, usize) = if rest.is_empty() {
         let Some((cno, line)) = content_line(input)? else {
             return Err(MeshIoError::Header {
