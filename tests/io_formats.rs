@@ -1008,3 +1008,26 @@ fn binary_off_is_named_unsupported() {
     assert!(matches!(e, MeshIoError::Unsupported { .. }), "{e:?}");
     assert!(e.to_string().contains("binary OFF"), "{e}");
 }
+
+#[test]
+fn more_extra_vertex_properties_than_the_cap_is_an_error() {
+    let header = |n: usize| {
+        let props: String = (0..n).map(|i| format!("property uchar p{i}\n")).collect();
+        format!(
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n{props}element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        )
+    };
+    let body = |n: usize| {
+        let vals = " 7".repeat(n);
+        format!("0 0 0{vals}\n1 0 0{vals}\n0 1 0{vals}\n3 0 1 2\n")
+    };
+    let cap = io::ply::MAX_VERTEX_PROPERTIES;
+    let ok = format!("{}{}", header(cap), body(cap));
+    assert_eq!(read_bytes(ok.as_bytes(), None, &limits()).unwrap().vertex_props.len(), cap);
+    let over = format!("{}{}", header(cap + 1), body(cap + 1));
+    let e = err(over.as_bytes(), None);
+    assert!(
+        matches!(e, MeshIoError::LimitExceeded { element: "extra vertex property", declared, .. } if declared == cap as u64 + 1),
+        "{e:?}"
+    );
+}

@@ -380,6 +380,15 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
             min_bin,
         });
     }
+    if prop_names.len() > MAX_VERTEX_PROPERTIES {
+        // Each kept value costs 8 bytes per vertex whatever its type on disk, so without a cap
+        // a file of many one-byte properties took 8× its size in memory within the vertex limit.
+        return Err(MeshIoError::LimitExceeded {
+            element: "extra vertex property",
+            declared: prop_names.len() as u64,
+            limit: MAX_VERTEX_PROPERTIES,
+        });
+    }
     Ok(Plan {
         elems,
         vertex_count,
@@ -387,6 +396,10 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
         prop_names,
     })
 }
+
+/// Most extra scalar vertex properties a PLY may carry (normals, colour, texture coordinates
+/// and a scanner's quality values are a dozen or so).
+pub const MAX_VERTEX_PROPERTIES: usize = 32;
 
 // ---------------------------------------------------------------------------------------
 // Body
