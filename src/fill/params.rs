@@ -344,14 +344,14 @@ impl FillParams {
         if let Some(r) = self.offset_radius
             && !(r.is_finite() && r > 0.0)
         {
-            return bad("offset_radius", format!("must be a positive finite number, got {r}"));
+            return bad("offset_radius", format!("must be a positive finite number, got {r:?}"));
         }
         let s = &self.smoothing;
         if s.iterations > 1000 {
             return bad("smoothing.iterations", format!("must be at most 1000, got {}", s.iterations));
         }
         if !(s.lambda > 0.0 && s.lambda <= 1.0) {
-            return bad("smoothing.lambda", format!("must be in (0, 1], got {}", s.lambda));
+            return bad("smoothing.lambda", format!("must be in (0, 1], got {:?}", s.lambda));
         }
         if s.relax_iterations > 100 {
             return bad(
@@ -373,15 +373,15 @@ impl FillParams {
             return bad("signature.k", format!("must be in 1..=16, got {}", g.k));
         }
         if !(0.0..=1.0).contains(&g.weight) {
-            return bad("signature.weight", format!("must be in [0, 1], got {}", g.weight));
+            return bad("signature.weight", format!("must be in [0, 1], got {:?}", g.weight));
         }
         if !(0.0..=10.0).contains(&g.histogram) {
-            return bad("signature.histogram", format!("must be in [0, 10], got {}", g.histogram));
+            return bad("signature.histogram", format!("must be in [0, 10], got {:?}", g.histogram));
         }
         if let Some(sp) = g.spacing
             && !(0.25..=8.0).contains(&sp)
         {
-            return bad("signature.spacing", format!("must be in [0.25, 8] mean edges, got {sp}"));
+            return bad("signature.spacing", format!("must be in [0.25, 8] mean edges, got {sp:?}"));
         }
         match &self.holes {
             HoleSelection::Near(near) => {
@@ -423,5 +423,14 @@ mod tests {
         assert_eq!(e.field, "signature.sizes", "{e}");
         let e = FillParams::from_json(r#"{"mode": "relief"} x"#).unwrap_err();
         assert_eq!(e.field, "params", "{e}");
+    }
+
+    #[test]
+    fn a_rejected_number_is_echoed_in_its_shortest_form() {
+        // 1e300 was echoed as 301 digits
+        let e = FillParams::from_json(r#"{"signature": {"spacing": 1e300}}"#).unwrap_err();
+        assert!(e.reason.ends_with("got 1e300"), "{e}");
+        let e = FillParams::from_json(r#"{"offset_radius": -3}"#).unwrap_err();
+        assert!(e.reason.ends_with("got -3.0"), "{e}");
     }
 }
