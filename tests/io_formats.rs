@@ -1031,3 +1031,21 @@ fn more_extra_vertex_properties_than_the_cap_is_an_error() {
         "{e:?}"
     );
 }
+
+#[test]
+fn a_long_opening_comment_block_does_not_hide_the_format() {
+    let comments: String = (0..100)
+        .map(|i| format!("# exported by a scanner, line {i} of its settings\n"))
+        .collect();
+    assert!(comments.len() > io::DETECT_BYTES);
+    let obj = format!("{comments}v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    let off = format!("{comments}OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+    for (want, text) in [(Format::Obj, &obj), (Format::Off, &off)] {
+        assert_eq!(detect_format(text.as_bytes(), None), Some(want), "the whole text tells");
+        let m = read_bytes(text.as_bytes(), None, &limits()).unwrap_or_else(|e| panic!("{want:?}: {e}"));
+        assert_eq!((m.positions.len(), m.faces.len()), (3, 1), "{want:?}");
+        assert_eq!(read_from(text.as_bytes(), None, &limits()).unwrap(), m, "{want:?} streamed");
+    }
+    // nothing but comments is still no format
+    assert!(matches!(err(comments.as_bytes(), None), MeshIoError::UnknownFormat));
+}

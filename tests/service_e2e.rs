@@ -269,6 +269,20 @@ async fn bad_uploads_get_their_problem(db: Db) {
     // Nothing was accepted.
     let list = api.get("/v1/jobs").await.json();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 0);
+    // A mesh after a comment block longer than the first look (512 bytes) is one.
+    let obj = {
+        let m = grid_with_holes(8, &[(2, 2, 2)]);
+        let mut s = "# exported with a long settings block\n".repeat(40);
+        for p in &m.positions {
+            s.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+        }
+        for f in &m.faces {
+            s.push_str(&format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1));
+        }
+        s.into_bytes()
+    };
+    let r = api.submit(obj, "commented.obj", Some(SMOOTH)).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
     api.assert_no_5xx();
     srv.stop().await;
 }

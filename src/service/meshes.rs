@@ -50,7 +50,8 @@ pub fn limits(max_vertices: usize) -> ReadLimits {
 pub fn sniff(path: &Path) -> Result<Format, Problem> {
     let mut f = std::fs::File::open(path).map_err(|e| Problem::internal(format!("reading the upload: {e}")))?;
     let len = f.metadata().map(|m| m.len()).ok();
-    let mut first = vec![0u8; io::DETECT_BYTES];
+    // Enough for a long opening comment block (see io::DETECT_COMMENT_BYTES).
+    let mut first = vec![0u8; io::DETECT_COMMENT_BYTES];
     let mut n = 0;
     while n < first.len() {
         match f.read(&mut first[n..]) {
@@ -62,12 +63,14 @@ pub fn sniff(path: &Path) -> Result<Format, Problem> {
     if n == 0 {
         return Err(Problem::new(Kind::UnsupportedFormat, "the `mesh` part is empty"));
     }
-    io::detect_format(&first[..n], len).ok_or_else(|| {
-        Problem::new(
-            Kind::UnsupportedFormat,
-            "the `mesh` part is not a PLY, OBJ, STL or OFF file (its first bytes match none of them)",
-        )
-    })
+    io::detect_format(&first[..n.min(io::DETECT_BYTES)], len)
+        .or_else(|| io::detect_format(&first[..n], len))
+        .ok_or_else(|| {
+            Problem::new(
+                Kind::UnsupportedFormat,
+                "the `mesh` part is not a PLY, OBJ, STL or OFF file (its first bytes match none of them)",
+            )
+        })
 }
 
 /// Maps a reader error to its problem: too large → `mesh-too-large`, everything else about

@@ -187,6 +187,11 @@ const UTF8_BOM: &[u8] = b"\xef\xbb\xbf";
 /// How many bytes [`detect_format`] looks at.
 pub const DETECT_BYTES: usize = 512;
 
+/// How far a reader looks when the first [`DETECT_BYTES`] are all comments or blank lines (an
+/// OBJ or OFF that opens with a long comment block, as exporters write): the first keyword
+/// is then looked for this far.
+pub const DETECT_COMMENT_BYTES: usize = 64 * 1024;
+
 /// Guesses the format from the first bytes of a file (up to [`DETECT_BYTES`]) and, when known,
 /// the total size (which tells a binary STL whose header starts with `solid` apart).
 pub fn detect_format(first: &[u8], total_len: Option<u64>) -> Option<Format> {
@@ -252,8 +257,16 @@ pub fn read_with_size<R: Read>(
     }
     let format = match format {
         Some(f) => f,
-        None => detect_format(first, total_len).ok_or(MeshIoError::UnknownFormat)?,
+        None => match detect_format(first, total_len) {
+            Some(f) => f,
+            None if first.len() == DETECT_BYTES => {
+                let more = input.peek(DETECT_COMMENT_BYTES)?;
+                detect_format(more, total_len).ok_or(MeshIoError::UnknownFormat)?
+            }
+            None => return Err(MeshIoError::UnknownFormat),
+        },
     };
+    let first = input.peek(DETECT_BYTES)?;
     // Editors on Windows prefix text files with a byte-order mark; it is not a statement.
     if matches!(format, Format::Obj | Format::Off) && first.starts_with(UTF8_BOM) {
         input.skip(UTF8_BOM.len() as u64)?;
