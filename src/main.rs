@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use meshmend::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use meshmend::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer_by_component};
 use meshmend::mesh::io::{self, ReadLimits, WriteOptions};
 use meshmend::mesh::validate;
 
@@ -105,7 +105,7 @@ fn cmd_holes(file: &Path, json: bool) -> Result<(), String> {
     let prepared = validate::prepare(mesh).map_err(|e| format!("{}: {e}", file.display()))?;
     let mut loops = boundary_loops(&prepared.mesh, &prepared.topology);
     let area = prepared.mesh.area();
-    classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
+    classify_outer_by_component(&prepared.mesh, &mut loops, DEFAULT_OUTER_AREA_FRACTION);
     if json {
         let out = serde_json::json!({
             "vertices": prepared.mesh.vertex_count(),

@@ -447,3 +447,23 @@ fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
         "RMS off the cylinder {curved:.4} against a flat patch's sag {sag:.2}"
     );
 }
+
+#[test]
+fn a_fragment_floating_in_a_hole_keeps_its_rim_open() {
+    // A plate with a hole and, inside the hole, a separate 3 × 3 fragment (scan debris). The
+    // fragment's rim is its own outer boundary: `holes: auto` fills the hole and leaves the
+    // fragment open (against the whole mesh's area its rim read as a hole, and it was capped
+    // into a closed pillow).
+    let plate = cut_hole(&triangular_lattice(40.0, 40.0, 1.0), Vec3::new(20.3, 19.7, 0.0), 8.0);
+    let fragment = triangular_lattice(3.0, 3.0, 1.0);
+    let mut positions = plate.positions.clone();
+    let n = positions.len() as u32;
+    positions.extend(fragment.positions.iter().map(|p| p + Vec3::new(18.8, 18.2, 0.0)));
+    let mut faces = plate.faces.clone();
+    faces.extend(fragment.faces.iter().map(|f| f.map(|v| v + n)));
+    let input = Mesh::new(positions, faces);
+    let out = fill(&input, &smooth());
+    assert_eq!(out.report.holes.len(), 1, "only the plate's hole is filled");
+    // the plate's outer rim and the fragment's rim stay open
+    check_invariants(&input, &out.mesh, 2);
+}

@@ -22,7 +22,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer_by_component};
 use fair::FairError;
 use smooth_fill::{Continuity, HolePatch, SmoothFillParams, rim_folds, smooth_fill};
 
@@ -191,33 +191,22 @@ pub struct FillOutcome {
 /// unchanged and in order; new ones are appended (DESIGN §2.9). Holes are filled in parallel;
 /// the output does not depend on the number of threads.
 pub fn fill_holes(input: &Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
-    fill(
-        Cow::Borrowed(&input.mesh),
-        &input.topology,
-        &input.warnings,
-        input.area,
-        params,
-        ctl,
-    )
+    fill(Cow::Borrowed(&input.mesh), &input.topology, &input.warnings, params, ctl)
 }
 
 /// [`fill_holes`] taking the input by value: the output grows from the input's own storage
 /// instead of a copy of it (a reallocation that the allocator can often do in place).
 pub fn fill_holes_owned(input: Prepared, params: &FillParams, ctl: &dyn Control) -> Result<FillOutcome, FillError> {
     let Prepared {
-        mesh,
-        topology,
-        warnings,
-        area,
+        mesh, topology, warnings, ..
     } = input;
-    fill(Cow::Owned(mesh), &topology, &warnings, area, params, ctl)
+    fill(Cow::Owned(mesh), &topology, &warnings, params, ctl)
 }
 
 fn fill(
     source: Cow<'_, Mesh>,
     topo: &crate::mesh::topology::Topology,
     input_warnings: &[String],
-    area: f64,
     params: &FillParams,
     ctl: &dyn Control,
 ) -> Result<FillOutcome, FillError> {
@@ -226,7 +215,7 @@ fn fill(
     let mesh: &Mesh = &source;
     let mut warnings = input_warnings.to_vec();
     let mut loops = boundary_loops(mesh, topo);
-    classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
+    classify_outer_by_component(mesh, &mut loops, DEFAULT_OUTER_AREA_FRACTION);
     for (i, l) in loops.iter().enumerate() {
         if l.outer {
             warnings.push(format!(

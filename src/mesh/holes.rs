@@ -78,15 +78,73 @@ fn describe_loop(mesh: &Mesh, vertices: Vec<u32>, half_edges: Vec<u32>) -> Bound
 /// rim, e.g. of a short open tube). This keeps a large hole in a patch a hole, which the plain
 /// "fraction of the mesh area" rule would call outer. Returns how many loops were marked.
 pub fn classify_outer(loops: &mut [BoundaryLoop], mesh_area: f64, fraction: f64) -> usize {
-    let largest = (0..loops.len()).max_by(|&a, &b| loops[a].area.total_cmp(&loops[b].area).then(b.cmp(&a)));
+    let all: Vec<usize> = (0..loops.len()).collect();
+    classify_group(loops, &all, mesh_area, fraction)
+}
+
+/// [`classify_outer`] on each connected component of the mesh alone: its loops against its own
+/// area. A mesh of one piece is classified as by `classify_outer`; a separate fragment (scan
+/// debris, an island floating in a hole) has its own rim as outer boundary, so `"holes":
+/// "auto"` leaves it open instead of capping it into a closed pillow (against the whole
+/// mesh's area its rim read as a hole). Returns how many loops were marked.
+pub fn classify_outer_by_component(mesh: &Mesh, loops: &mut [BoundaryLoop], fraction: f64) -> usize {
+    let component = vertex_components(mesh);
+    let mut area = vec![0.0; mesh.positions.len()];
+    for (f, face) in mesh.faces.iter().enumerate() {
+        area[component[face[0] as usize] as usize] += 0.5 * mesh.face_normal_scaled(f).norm();
+    }
+    let mut by_component: Vec<(u32, usize)> = loops
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| l.vertices.first().map(|&v| (component[v as usize], i)))
+        .collect();
+    by_component.sort_unstable();
     let mut count = 0;
-    for (i, l) in loops.iter_mut().enumerate() {
+    for group in by_component.chunk_by(|a, b| a.0 == b.0) {
+        let members: Vec<usize> = group.iter().map(|&(_, i)| i).collect();
+        count += classify_group(loops, &members, area[group[0].0 as usize], fraction);
+    }
+    count
+}
+
+/// The rule of [`classify_outer`] on the loops `members` of a surface of area `area`.
+fn classify_group(loops: &mut [BoundaryLoop], members: &[usize], area: f64, fraction: f64) -> usize {
+    let largest = members
+        .iter()
+        .copied()
+        .max_by(|&a, &b| loops[a].area.total_cmp(&loops[b].area).then(b.cmp(&a)));
+    let mut count = 0;
+    for &i in members {
+        let l = &mut loops[i];
         l.outer = if Some(i) == largest {
-            l.area > fraction * mesh_area
+            l.area > fraction * area
         } else {
-            l.area > mesh_area
+            l.area > area
         };
         count += l.outer as usize;
     }
     count
+}
+
+/// For each vertex, the smallest vertex index of its connected component (through faces).
+fn vertex_components(mesh: &Mesh) -> Vec<u32> {
+    let mut parent: Vec<u32> = (0..mesh.positions.len() as u32).collect();
+    fn root(parent: &mut [u32], mut v: u32) -> u32 {
+        while parent[v as usize] != v {
+            let up = parent[parent[v as usize] as usize];
+            parent[v as usize] = up;
+            v = up;
+        }
+        v
+    }
+    for f in &mesh.faces {
+        for k in 1..3 {
+            let (a, b) = (root(&mut parent, f[0]), root(&mut parent, f[k]));
+            if a != b {
+                let (lo, hi) = (a.min(b), a.max(b));
+                parent[hi as usize] = lo;
+            }
+        }
+    }
+    (0..mesh.positions.len() as u32).map(|v| root(&mut parent, v)).collect()
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use serde_json::json;
 
 use super::problem::{Kind, Problem};
-use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer};
+use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer_by_component};
 use crate::mesh::io::{self, Format, MeshIoError, ReadLimits};
 use crate::mesh::validate::{self, Prepared};
 
@@ -106,7 +106,7 @@ pub fn load(path: &Path, format: Format, max_vertices: usize) -> Result<Prepared
 pub fn summarize(p: &Prepared, format: Format) -> serde_json::Value {
     let mut loops = boundary_loops(&p.mesh, &p.topology);
     let area = p.mesh.area();
-    classify_outer(&mut loops, area, DEFAULT_OUTER_AREA_FRACTION);
+    classify_outer_by_component(&p.mesh, &mut loops, DEFAULT_OUTER_AREA_FRACTION);
     let holes = loops.iter().filter(|l| !l.outer).count();
     json!({
         "format": format_name(format),
