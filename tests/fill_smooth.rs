@@ -466,4 +466,18 @@ fn a_fragment_floating_in_a_hole_keeps_its_rim_open() {
     assert_eq!(out.report.holes.len(), 1, "only the plate's hole is filled");
     // the plate's outer rim and the fragment's rim stay open
     check_invariants(&input, &out.mesh, 2);
+    // and the report says the hole held the piece
+    let said: Vec<&String> = out.report.warnings.iter().filter(|w| w.contains("separate piece")).collect();
+    assert_eq!(said.len(), 1, "{:?}", out.report.warnings);
+    // a piece lying beside the plate, not in its hole, is not reported
+    let mut positions = plate.positions.clone();
+    positions.extend(fragment.positions.iter().map(|p| p + Vec3::new(50.0, 18.2, 0.0)));
+    let beside = Mesh::new(positions, input.faces.clone());
+    let out = fill(&beside, &smooth());
+    assert_eq!(out.report.holes.len(), 1);
+    assert!(
+        !out.report.warnings.iter().any(|w| w.contains("separate piece")),
+        "{:?}",
+        out.report.warnings
+    );
 }

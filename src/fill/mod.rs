@@ -22,7 +22,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer_by_component};
+use crate::mesh::holes::{DEFAULT_OUTER_AREA_FRACTION, boundary_loops, classify_outer_by_component, pieces_in_holes};
 use fair::FairError;
 use smooth_fill::{Continuity, HolePatch, SmoothFillParams, rim_folds, smooth_fill};
 
@@ -228,6 +228,14 @@ fn fill(
     for &i in &selected {
         if loops[i].outer {
             warnings.push(format!("loop {i} is classified as outer but was selected explicitly: filling it"));
+        }
+    }
+    for (hole, piece) in pieces_in_holes(mesh, &loops) {
+        if selected.contains(&hole) && !selected.contains(&piece) {
+            warnings.push(format!(
+                "loop {hole}'s hole holds a separate piece of surface (the one rimmed by loop {piece}); the fill does not \
+                 use it and may pass through it"
+            ));
         }
     }
     ctl.progress(Stage::Select, 0.0);

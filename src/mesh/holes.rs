@@ -126,6 +126,59 @@ fn classify_group(loops: &mut [BoundaryLoop], members: &[usize], area: f64, frac
     count
 }
 
+/// Pairs `(hole, piece)`: loop `piece` is the outer rim of another connected component than
+/// loop `hole`'s, lying in `hole`'s opening: its centroid projects into the hole's polygon
+/// (on the plane of Newell's normal through the hole's centroid) within one hole radius of
+/// that plane. Such an island is surface the scanner caught inside the hole; the fill does
+/// not use it (DESIGN §2.1 asks at least to say so).
+pub fn pieces_in_holes(mesh: &Mesh, loops: &[BoundaryLoop]) -> Vec<(usize, usize)> {
+    let component = vertex_components(mesh);
+    let of = |l: &BoundaryLoop| l.vertices.first().map(|&v| component[v as usize]);
+    let mut out = Vec::new();
+    for (h, hole) in loops.iter().enumerate() {
+        if hole.outer || hole.vertices.len() < 3 {
+            continue;
+        }
+        let p: Vec<Vec3> = hole.vertices.iter().map(|&v| mesh.positions[v as usize]).collect();
+        let c = Vec3::from(hole.centroid);
+        let mut n = Vec3::zeros();
+        for i in 0..p.len() {
+            n += (p[i] - c).cross(&(p[(i + 1) % p.len()] - c));
+        }
+        let Some(n) = n.try_normalize(f64::MIN_POSITIVE) else { continue };
+        let u = if n.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+        let u = (u - n * n.dot(&u)).normalize();
+        let w = n.cross(&u);
+        let flat = |q: Vec3| [(q - c).dot(&u), (q - c).dot(&w)];
+        let polygon: Vec<[f64; 2]> = p.iter().map(|&q| flat(q)).collect();
+        let radius = p.iter().map(|q| (q - c).norm()).fold(0.0, f64::max);
+        for (k, piece) in loops.iter().enumerate() {
+            if k == h || !piece.outer || of(piece) == of(hole) {
+                continue;
+            }
+            let q = Vec3::from(piece.centroid);
+            if (q - c).dot(&n).abs() <= radius && inside(&polygon, flat(q)) {
+                out.push((h, k));
+            }
+        }
+    }
+    out
+}
+
+/// Even-odd point-in-polygon test.
+fn inside(polygon: &[[f64; 2]], q: [f64; 2]) -> bool {
+    let mut odd = false;
+    let mut j = polygon.len() - 1;
+    for i in 0..polygon.len() {
+        let (a, b) = (polygon[i], polygon[j]);
+        if (a[1] > q[1]) != (b[1] > q[1]) && q[0] < (b[0] - a[0]) * (q[1] - a[1]) / (b[1] - a[1]) + a[0] {
+            odd = !odd;
+        }
+        j = i;
+    }
+    odd
+}
+
 /// For each vertex, the smallest vertex index of its connected component (through faces).
 fn vertex_components(mesh: &Mesh) -> Vec<u32> {
     let mut parent: Vec<u32> = (0..mesh.positions.len() as u32).collect();
