@@ -88,6 +88,9 @@ pub fn classify_outer(loops: &mut [BoundaryLoop], mesh_area: f64, fraction: f64)
 /// "auto"` leaves it open instead of capping it into a closed pillow (against the whole
 /// mesh's area its rim read as a hole). Returns how many loops were marked.
 pub fn classify_outer_by_component(mesh: &Mesh, loops: &mut [BoundaryLoop], fraction: f64) -> usize {
+    if loops.is_empty() {
+        return 0; // a closed mesh: no components to tell apart
+    }
     let component = vertex_components(mesh);
     let mut area = vec![0.0; mesh.positions.len()];
     for (f, face) in mesh.faces.iter().enumerate() {
@@ -132,6 +135,9 @@ fn classify_group(loops: &mut [BoundaryLoop], members: &[usize], area: f64, frac
 /// that plane. Such an island is surface the scanner caught inside the hole; the fill does
 /// not use it (DESIGN §2.1 asks at least to say so).
 pub fn pieces_in_holes(mesh: &Mesh, loops: &[BoundaryLoop]) -> Vec<(usize, usize)> {
+    if !(loops.iter().any(|l| l.outer) && loops.iter().any(|l| !l.outer)) {
+        return Vec::new(); // an island needs a hole and a rim
+    }
     let component = vertex_components(mesh);
     let of = |l: &BoundaryLoop| l.vertices.first().map(|&v| component[v as usize]);
     let mut out = Vec::new();
