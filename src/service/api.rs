@@ -242,8 +242,6 @@ fn valid_id(id: &str) -> bool {
     uuid::Uuid::parse_str(id).is_ok() && id.len() == 36
 }
 
-/// The job `id` if it exists and `caller` may see it; another key's job is a 404 like a
-/// missing one (its existence is not revealed).
 /// The `{id}` of a job path. A segment that is not UTF-8 once percent-decoded (`/v1/jobs/%FF`)
 /// names no job: 404 problem+json like any unknown id, not axum's plain-text 400.
 fn job_id(p: Result<Path<String>, PathRejection>) -> Result<String, Problem> {
@@ -251,6 +249,8 @@ fn job_id(p: Result<Path<String>, PathRejection>) -> Result<String, Problem> {
         .map_err(|_| Problem::not_found("no job with that id (the path segment is not UTF-8)"))
 }
 
+/// The job `id` if it exists and `caller` may see it; another key's job is a 404 like a
+/// missing one (its existence is not revealed).
 async fn load_job(st: &AppState, id: &str, caller: &Caller) -> Result<JobRow, Problem> {
     if !valid_id(id) {
         return Err(Problem::not_found(format!("no job `{id}`")));
@@ -849,7 +849,7 @@ async fn get_result(
         // A DELETE or the expiry sweep may have removed the job's files while the conversion
         // ran; the put above then made the folder again, and a purged job is never swept
         // again: take the conversion back out.
-        if load_job(&st, &id, &caller).await.map(|j| j.purged_at.is_some()).unwrap_or(true) {
+        if st.store.get(&id).await?.is_none_or(|j| j.purged_at.is_some()) {
             let _ = st.blobs.delete_prefix(&key).await;
             return Err(Problem::new(Kind::ResultGone, "the result expired or was deleted"));
         }
