@@ -63,14 +63,12 @@ pub fn sniff(path: &Path) -> Result<Format, Problem> {
     if n == 0 {
         return Err(Problem::new(Kind::UnsupportedFormat, "the `mesh` part is empty"));
     }
-    io::detect_format(&first[..n.min(io::DETECT_BYTES)], len)
-        .or_else(|| io::detect_format(&first[..n], len))
-        .ok_or_else(|| {
-            Problem::new(
-                Kind::UnsupportedFormat,
-                "the `mesh` part is not a PLY, OBJ, STL or OFF file (its first bytes match none of them)",
-            )
-        })
+    io::detect_format(&first[..n], len).ok_or_else(|| {
+        Problem::new(
+            Kind::UnsupportedFormat,
+            "the `mesh` part is not a PLY, OBJ, STL or OFF file (its first bytes match none of them)",
+        )
+    })
 }
 
 /// Maps a reader error to its problem: too large → `mesh-too-large`, everything else about

@@ -192,8 +192,10 @@ pub const DETECT_BYTES: usize = 512;
 /// is then looked for this far.
 pub const DETECT_COMMENT_BYTES: usize = 64 * 1024;
 
-/// Guesses the format from the first bytes of a file (up to [`DETECT_BYTES`]) and, when known,
-/// the total size (which tells a binary STL whose header starts with `solid` apart).
+/// Guesses the format from the first bytes of a file ([`DETECT_BYTES`] suffice unless they are
+/// all comments; a longer start gives the same answer where those do, and finds the keyword
+/// after a long comment block) and, when known, the total size (which tells a binary STL whose
+/// header starts with `solid` apart).
 pub fn detect_format(first: &[u8], total_len: Option<u64>) -> Option<Format> {
     if first.starts_with(b"ply\n") || first.starts_with(b"ply\r\n") {
         return Some(Format::Ply);
