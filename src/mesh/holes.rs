@@ -23,6 +23,10 @@ pub struct BoundaryLoop {
     pub centroid: [f64; 3],
     /// Classified as the outer boundary of an open surface (not a hole).
     pub outer: bool,
+    /// The connected component the loop bounds (its smallest vertex index), set by
+    /// [`classify_outer_by_component`]; 0 before.
+    #[serde(skip)]
+    pub component: u32,
 }
 
 /// Every boundary loop of `topo`, in a deterministic order (by smallest half-edge index).
@@ -69,6 +73,7 @@ fn describe_loop(mesh: &Mesh, vertices: Vec<u32>, half_edges: Vec<u32>) -> Bound
         area,
         centroid: [centroid.x, centroid.y, centroid.z],
         outer: false,
+        component: 0,
     }
 }
 
@@ -96,11 +101,10 @@ pub fn classify_outer_by_component(mesh: &Mesh, loops: &mut [BoundaryLoop], frac
     for (f, face) in mesh.faces.iter().enumerate() {
         area[component[face[0] as usize] as usize] += 0.5 * mesh.face_normal_scaled(f).norm();
     }
-    let mut by_component: Vec<(u32, usize)> = loops
-        .iter()
-        .enumerate()
-        .filter_map(|(i, l)| l.vertices.first().map(|&v| (component[v as usize], i)))
-        .collect();
+    for l in loops.iter_mut() {
+        l.component = l.vertices.first().map_or(0, |&v| component[v as usize]);
+    }
+    let mut by_component: Vec<(u32, usize)> = loops.iter().enumerate().map(|(i, l)| (l.component, i)).collect();
     by_component.sort_unstable();
     let mut count = 0;
     for group in by_component.chunk_by(|a, b| a.0 == b.0) {
@@ -133,16 +137,19 @@ fn classify_group(loops: &mut [BoundaryLoop], members: &[usize], area: f64, frac
 /// loop `hole`'s, lying in `hole`'s opening: its centroid projects into the hole's polygon
 /// (on the plane of Newell's normal through the hole's centroid) within one hole radius of
 /// that plane. Such an island is surface the scanner caught inside the hole; the fill does
-/// not use it (DESIGN §2.1 asks at least to say so).
+/// not use it (DESIGN §2.1 asks at least to say so). Reads the `outer` and `component` that
+/// [`classify_outer_by_component`] set.
 pub fn pieces_in_holes(mesh: &Mesh, loops: &[BoundaryLoop]) -> Vec<(usize, usize)> {
-    if !(loops.iter().any(|l| l.outer) && loops.iter().any(|l| !l.outer)) {
-        return Vec::new(); // an island needs a hole and a rim
-    }
-    let component = vertex_components(mesh);
-    let of = |l: &BoundaryLoop| l.vertices.first().map(|&v| component[v as usize]);
     let mut out = Vec::new();
     for (h, hole) in loops.iter().enumerate() {
         if hole.outer || hole.vertices.len() < 3 {
+            continue;
+        }
+        // rims of other pieces (none on a mesh of one piece: nothing to project)
+        let pieces: Vec<usize> = (0..loops.len())
+            .filter(|&k| loops[k].outer && loops[k].component != hole.component)
+            .collect();
+        if pieces.is_empty() {
             continue;
         }
         let p: Vec<Vec3> = hole.vertices.iter().map(|&v| mesh.positions[v as usize]).collect();
@@ -158,11 +165,8 @@ pub fn pieces_in_holes(mesh: &Mesh, loops: &[BoundaryLoop]) -> Vec<(usize, usize
         let flat = |q: Vec3| [(q - c).dot(&u), (q - c).dot(&w)];
         let polygon: Vec<[f64; 2]> = p.iter().map(|&q| flat(q)).collect();
         let radius = p.iter().map(|q| (q - c).norm()).fold(0.0, f64::max);
-        for (k, piece) in loops.iter().enumerate() {
-            if k == h || !piece.outer || of(piece) == of(hole) {
-                continue;
-            }
-            let q = Vec3::from(piece.centroid);
+        for k in pieces {
+            let q = Vec3::from(loops[k].centroid);
             if (q - c).dot(&n).abs() <= radius && inside(&polygon, flat(q)) {
                 out.push((h, k));
             }
