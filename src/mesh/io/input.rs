@@ -238,11 +238,19 @@ pub(crate) fn token_str(tok: &[u8]) -> Option<&str> {
     std::str::from_utf8(tok).ok()
 }
 
-/// Short printable excerpt of untrusted bytes for an error message.
+/// Short printable excerpt of untrusted bytes for an error message. Control characters are
+/// escaped (`\u{0}`), not dropped: a token that fails to parse because of an invisible byte
+/// would otherwise be quoted as a valid-looking number.
 pub(crate) fn excerpt(bytes: &[u8]) -> String {
     let cut = &bytes[..bytes.len().min(40)];
-    let mut s = String::from_utf8_lossy(cut).into_owned();
-    s.retain(|c| !c.is_control());
+    let mut s = String::new();
+    for c in String::from_utf8_lossy(cut).chars() {
+        if c.is_control() {
+            s.extend(c.escape_default());
+        } else {
+            s.push(c);
+        }
+    }
     if bytes.len() > 40 {
         s.push('…');
     }
@@ -252,6 +260,13 @@ pub(crate) fn excerpt(bytes: &[u8]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn excerpt_escapes_control_bytes_and_cuts_long_tokens() {
+        assert_eq!(excerpt(b"0.0\x0042"), "0.0\\u{0}42");
+        assert_eq!(excerpt(b"1\t2"), "1\\t2");
+        assert_eq!(excerpt(&[b'7'; 50]), format!("{}…", "7".repeat(40)));
+    }
 
     #[test]
     fn lines_across_refills() {
