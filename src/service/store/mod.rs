@@ -12,6 +12,7 @@
 
 pub mod postgres;
 mod queries;
+mod shared;
 pub mod sqlite;
 
 use futures::future::BoxFuture;

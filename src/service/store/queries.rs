@@ -1,6 +1,11 @@
 //! SQL shared by the SQLite and PostgreSQL stores, word for word: both take `$n`
 //! placeholders, and keeping one text keeps the two state machines from drifting apart.
 
+/// Marks a statement assembled from the constants below (never from input) as safe to send.
+pub(super) fn sql(s: String) -> sqlx::AssertSqlSafe<String> {
+    sqlx::AssertSqlSafe(s)
+}
+
 /// The columns of a [`super::JobRow`], in its order.
 pub(super) const COLUMNS: &str = "id, state, stage, progress, attempt, max_attempts, run_at, lease_owner, lease_expires_at, \
     cancel_requested_at, params, input_key, input_name, input_format, input_bytes, input_summary, report, \
