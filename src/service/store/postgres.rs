@@ -1,7 +1,8 @@
 //! The PostgreSQL job store, for several replicas sharing one queue.
 //!
-//! The same table and the same statements as the SQLite store (integer millisecond times,
-//! text ids and JSON), with the differences a shared database needs:
+//! The same table, statements and method bodies as the SQLite store (integer millisecond
+//! times, text ids and JSON; the bodies are written once, in `shared`), with the differences a
+//! shared database needs:
 //!
 //! - **claim** picks the oldest ready job with `FOR UPDATE SKIP LOCKED` inside the `UPDATE`,
 //!   so concurrent workers of any replica never claim the same row and never wait on each
