@@ -6,6 +6,7 @@ use meshmend::fill::triangulate::TriangulateParams;
 use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
 use meshmend::mesh::generate::{cut_hole, icosphere, triangular_lattice};
 use meshmend::mesh::holes::boundary_loops;
+use meshmend::mesh::io::{Format, WriteOptions, write_bytes};
 use meshmend::mesh::topology::Topology;
 use meshmend::mesh::validate::prepare;
 use meshmend::mesh::{Mesh, Vec3};
@@ -82,6 +83,48 @@ fn plane_hole_fills_flat_with_well_shaped_triangles() {
         sub.mean_edge_length()
     };
     assert!((0.7..1.4).contains(&mean_fill_edge), "fill edge length {mean_fill_edge}");
+}
+
+/// A mesh stored as `float` stays `float`: the fill's vertices are rounded to f32 like the
+/// originals, and the PLY of the output says `float`; a mesh with f64 coordinates keeps the
+/// fill's full precision (and `double`).
+#[test]
+fn new_vertices_take_the_precision_of_the_originals() {
+    let is_f32 = |c: f64| (c as f32 as f64).to_bits() == c.to_bits();
+    let wavy = |p: Vec3| Vec3::new(p.x, p.y, 0.3 * (0.7 * p.x).sin() * (0.5 * p.y).cos());
+    let mut double = cut_hole(&triangular_lattice(40.0, 40.0, 1.0), Vec3::new(20.3, 19.7, 0.0), 8.0);
+    double.positions = double.positions.iter().map(|&p| wavy(p)).collect();
+    let mut float = double.clone();
+    float.positions = float.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
+    assert!(double.positions.iter().flat_map(|p| p.iter().copied()).any(|c| !is_f32(c)));
+    let header = |m: &Mesh| {
+        let bytes = write_bytes(m, Format::Ply, &WriteOptions::default()).expect("writable");
+        let end = bytes.windows(10).position(|w| w == b"end_header").expect("a PLY header");
+        String::from_utf8_lossy(&bytes[..end]).into_owned()
+    };
+    for mode in [Mode::Smooth, Mode::Relief] {
+        let params = FillParams {
+            mode,
+            ..FillParams::default()
+        };
+        let out = fill(&float, &params).mesh;
+        check_invariants(&float, &out, 1);
+        let new = &out.positions[float.positions.len()..];
+        assert!(new.len() > 100, "{mode:?}: {} new vertices", new.len());
+        assert!(
+            new.iter().all(|p| p.iter().all(|&c| is_f32(c))),
+            "{mode:?}: a new coordinate is not an f32"
+        );
+        assert!(header(&out).contains("property float x"), "{mode:?}: {}", header(&out));
+        let out = fill(&double, &params).mesh;
+        check_invariants(&double, &out, 1);
+        let new = &out.positions[double.positions.len()..];
+        assert!(
+            new.iter().any(|p| p.iter().any(|&c| !is_f32(c))),
+            "{mode:?}: the f64 fill was rounded"
+        );
+        assert!(header(&out).contains("property double x"), "{mode:?}: {}", header(&out));
+    }
 }
 
 #[test]

@@ -36,7 +36,8 @@
 //!
 //! # What is written
 //! `x y z` as `float` when every coordinate is exactly an `f32` (lossless and half the
-//! size), else `double`; the extra properties with their own types; faces as
+//! size; the fill rounds its new vertices to f32 when the originals are, so a filled `float`
+//! scan stays `float`), else `double`; the extra properties with their own types; faces as
 //! `list uchar int vertex_indices` (`uint` beyond 2^31 vertices). Text values use Rust's
 //! shortest round-trip formatting, so any write → read → write is byte-identical.
 
