@@ -702,7 +702,7 @@ components:
           description: The outer boundary of an open scan (never filled by `auto`).
     FillReport:
       type: object
-      required: [mode, loops, holes, warnings, seconds]
+      required: [mode, loops, holes, warnings, notes, seconds]
       properties:
         failed:
           type: array
@@ -739,6 +739,12 @@ components:
             $ref: '#/components/schemas/HoleReport'
         warnings:
           type: array
+          description: What needs a look (the input's repairs, an outer boundary selected explicitly, a piece of surface inside a hole).
+          items:
+            type: string
+        notes:
+          type: array
+          description: What needs no action (outer boundaries left open, as `auto` intends).
           items:
             type: string
         seconds:
@@ -812,6 +818,12 @@ components:
                 type: number
         warnings:
           type: array
+          description: What needs a look - this hole's fill is worse for it, or may be (a smaller signature window, a fold at the rim, relief not synthesized and why).
+          items:
+            type: string
+        notes:
+          type: array
+          description: What the fill did on its own that needs no action (a long loop split by chords, surface edges across the loop avoided).
           items:
             type: string
     Result:
@@ -1087,8 +1099,9 @@ components:
             - {boundary_edges: 96, perimeter: 24.0, area: 36.0, centroid: [3.0, 3.0, 0.03], outer: true}
             - {boundary_edges: 12, perimeter: 3.0, area: 0.56, centroid: [1.375, 1.375, 0.03], outer: false}
           holes:
-            - {loop_index: 1, boundary_edges: 12, area: 0.56, offset_radius: null, vertices_added: 4, faces_added: 18, stage_times: [], warnings: []}
+            - {loop_index: 1, boundary_edges: 12, area: 0.56, offset_radius: null, vertices_added: 4, faces_added: 18, stage_times: [], warnings: [], notes: []}
           warnings: []
+          notes: ['loop 0 (96 edges) is an outer boundary and is left open']
           seconds: 1.9
         result:
           href: /v1/jobs/0193c1a2-7b4e-7cc0-9d1e-3f2a5b6c7d8e/result

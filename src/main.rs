@@ -232,6 +232,9 @@ fn cmd_fill(
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
+    for n in &r.notes {
+        eprintln!("note: {n}");
+    }
     for f in &r.failed {
         eprintln!("warning: hole (loop {}) NOT filled, left open: {}", f.loop_index, f.reason);
     }
@@ -260,6 +263,9 @@ fn cmd_fill(
         );
         for w in &h.warnings {
             eprintln!("  warning: {w}");
+        }
+        for n in &h.notes {
+            eprintln!("  note: {n}");
         }
     }
     let stages: Vec<String> = r.stage_times.iter().map(|s| format!("{} {:.3}s", s.stage, s.seconds)).collect();

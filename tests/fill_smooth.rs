@@ -247,9 +247,9 @@ fn narrow_hole_with_bridging_edges_fills_manifold() {
         );
         check_invariants(&input, &out.mesh, 1);
         assert!(
-            out.report.holes[0].warnings.iter().any(|w| w.contains("bridge")),
+            out.report.holes[0].notes.iter().any(|w| w.contains("bridge")),
             "{:?}",
-            out.report.holes[0].warnings
+            out.report.holes[0].notes
         );
     }
 }
@@ -431,7 +431,7 @@ fn cylinder_hole(r: f64, edge: f64, hole: f64, min_edges: usize) -> (Mesh, impl 
         )
         .expect("fill");
         let rms = (patch.new_positions.iter().map(|p| (p.x.hypot(p.z) - r).powi(2)).sum::<f64>() / patch.new_positions.len() as f64).sqrt();
-        (rms, patch.warnings)
+        (rms, patch.notes)
     };
     (input, fill_loop)
 }
@@ -474,8 +474,8 @@ fn curved_splitting_chords_keep_a_big_cylinder_hole_on_the_cylinder() {
             },
             ..SmoothFillParams::default()
         };
-        let (rms, warnings) = fill_loop(&params);
-        assert!(warnings.iter().any(|w| w.contains("split by")), "the loop is split: {warnings:?}");
+        let (rms, notes) = fill_loop(&params);
+        assert!(notes.iter().any(|w| w.contains("split by")), "the loop is split: {notes:?}");
         rms
     };
     let (curved, straight) = (rms_with(true), rms_with(false));

@@ -136,7 +136,11 @@ pub struct HoleReport {
     pub vertices_added: usize,
     pub faces_added: usize,
     pub stage_times: Vec<StageTime>,
+    /// What needs a look: this hole's fill is worse for it, or may be.
     pub warnings: Vec<String>,
+    /// What the fill did on its own that needs no action (a long loop split by chords, surface
+    /// edges across the loop avoided).
+    pub notes: Vec<String>,
 }
 
 /// The hole's rim against the surface's own edges near it (relief mode; `fill/seam.rs`): a
@@ -171,7 +175,11 @@ pub struct FillReport {
     pub holes: Vec<HoleReport>,
     /// Selected holes that could not be filled (left open), with the reason.
     pub failed: Vec<FailedHole>,
+    /// What needs a look (the input's repairs, a selected outer boundary, a piece of surface
+    /// inside a hole, …).
     pub warnings: Vec<String>,
+    /// What needs no action: outer boundaries left open, as `auto` intends.
+    pub notes: Vec<String>,
     /// Whole-call stages: `select` (loops, classification, selection), `holes` (all holes,
     /// in parallel), `assemble` (copying the output).
     pub stage_times: Vec<StageTime>,
@@ -220,11 +228,12 @@ fn fill(
     params.validate()?;
     let mesh: &Mesh = &source;
     let mut warnings = input_warnings.to_vec();
+    let mut notes = Vec::new();
     let mut loops = boundary_loops(mesh, topo);
     classify_outer_by_component(mesh, &mut loops, DEFAULT_OUTER_AREA_FRACTION);
     for (i, l) in loops.iter().enumerate() {
         if l.outer {
-            warnings.push(format!(
+            notes.push(format!(
                 "loop {i} ({} edges) is an outer boundary and is left open",
                 l.boundary_edges
             ));
@@ -390,6 +399,7 @@ fn fill(
             faces_added: patch.faces.len(),
             stage_times: patch.stage_times,
             warnings: patch.warnings,
+            notes: patch.notes,
         });
     }
     let stage_times = vec![
@@ -421,6 +431,7 @@ fn fill(
         holes,
         failed,
         warnings,
+        notes,
         stage_times,
         seconds: start.elapsed().as_secs_f64(),
     };

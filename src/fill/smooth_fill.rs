@@ -61,7 +61,11 @@ pub struct HolePatch {
     pub faces: Vec<[u32; 3]>,
     /// For each new vertex, loop vertices and weights to interpolate extra properties from.
     pub stage_times: Vec<StageTime>,
+    /// What needs a look: the fill is worse for it, or may be.
     pub warnings: Vec<String>,
+    /// What the fill did on its own that needs no action (a long loop split by chords, bridges
+    /// avoided).
+    pub notes: Vec<String>,
 }
 
 /// Unit normal of face `f` (zero for a degenerate face).
@@ -139,6 +143,7 @@ pub fn smooth_fill(
     let faces = topo.faces();
     let mut times = Vec::new();
     let mut warnings = Vec::new();
+    let mut notes = Vec::new();
 
     stage(Stage::Triangulate);
     let t0 = Instant::now();
@@ -178,12 +183,12 @@ pub fn smooth_fill(
         }
     }
     if !forbidden.is_empty() {
-        warnings.push(format!("{} surface edge(s) bridge the loop; the fill avoids them", forbidden.len()));
+        notes.push(format!("{} surface edge(s) bridge the loop; the fill avoids them", forbidden.len()));
     }
     let tri =
         triangulate_hole(&pts, &edge_normals, &vertex_normals, &forbidden, &params.triangulate, canceled).ok_or(FairError::Canceled)?;
     if tri.splits > 0 {
-        warnings.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
+        notes.push(format!("loop of {n} edges split by {} chord(s) before triangulation", tri.splits));
     }
     if tri.folded_fans > 0 {
         return Err(FairError::Patch(format!(
@@ -296,6 +301,7 @@ pub fn smooth_fill(
         faces: patch.triangles.iter().map(|t| t.map(to_global)).collect(),
         stage_times: times,
         warnings,
+        notes,
     })
 }
 
