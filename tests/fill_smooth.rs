@@ -6,10 +6,10 @@ use meshmend::fill::triangulate::TriangulateParams;
 use meshmend::fill::{FillOutcome, FillParams, NoControl, fill_holes};
 use meshmend::mesh::generate::{cut_hole, icosphere, triangular_lattice};
 use meshmend::mesh::holes::boundary_loops;
-use meshmend::mesh::io::{Format, WriteOptions, write_bytes};
+use meshmend::mesh::io::{Format, ReadLimits, WriteOptions, read_bytes, write_bytes};
 use meshmend::mesh::topology::Topology;
 use meshmend::mesh::validate::prepare;
-use meshmend::mesh::{Mesh, Vec3};
+use meshmend::mesh::{Mesh, ScalarKind, Vec3};
 
 fn smooth() -> FillParams {
     FillParams {
@@ -85,23 +85,27 @@ fn plane_hole_fills_flat_with_well_shaped_triangles() {
     assert!((0.7..1.4).contains(&mean_fill_edge), "fill edge length {mean_fill_edge}");
 }
 
-/// A mesh stored as `float` stays `float`: the fill's vertices are rounded to f32 like the
-/// originals, and the PLY of the output says `float`; a mesh with f64 coordinates keeps the
-/// fill's full precision (and `double`).
+/// A scan stored as `float` comes back as `float`: the reader notes the stored type, the fill's
+/// output keeps the note, and the PLY writer rounds the new vertices to f32 (the originals are
+/// f32 values already, so they stay bit-identical); a mesh with f64 coordinates keeps the
+/// fill's full precision in `double`.
 #[test]
-fn new_vertices_take_the_precision_of_the_originals() {
+fn a_float_scan_is_written_back_as_float() {
     let is_f32 = |c: f64| (c as f32 as f64).to_bits() == c.to_bits();
     let wavy = |p: Vec3| Vec3::new(p.x, p.y, 0.3 * (0.7 * p.x).sin() * (0.5 * p.y).cos());
     let mut double = cut_hole(&triangular_lattice(40.0, 40.0, 1.0), Vec3::new(20.3, 19.7, 0.0), 8.0);
     double.positions = double.positions.iter().map(|&p| wavy(p)).collect();
+    assert!(double.positions.iter().flat_map(|p| p.iter().copied()).any(|c| !is_f32(c)));
     let mut float = double.clone();
     float.positions = float.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
-    assert!(double.positions.iter().flat_map(|p| p.iter().copied()).any(|c| !is_f32(c)));
-    let header = |m: &Mesh| {
-        let bytes = write_bytes(m, Format::Ply, &WriteOptions::default()).expect("writable");
+    let ply = |m: &Mesh| write_bytes(m, Format::Ply, &WriteOptions::default()).expect("writable");
+    let header = |bytes: &[u8]| {
         let end = bytes.windows(10).position(|w| w == b"end_header").expect("a PLY header");
         String::from_utf8_lossy(&bytes[..end]).into_owned()
     };
+    // through a file, as a scan arrives: the reader notes `float`
+    let float = read_bytes(&ply(&float), Some(Format::Ply), &ReadLimits::default()).expect("readable");
+    assert_eq!(float.coordinates, Some(ScalarKind::F32));
     for mode in [Mode::Smooth, Mode::Relief] {
         let params = FillParams {
             mode,
@@ -109,21 +113,17 @@ fn new_vertices_take_the_precision_of_the_originals() {
         };
         let out = fill(&float, &params).mesh;
         check_invariants(&float, &out, 1);
-        let new = &out.positions[float.positions.len()..];
-        assert!(new.len() > 100, "{mode:?}: {} new vertices", new.len());
-        assert!(
-            new.iter().all(|p| p.iter().all(|&c| is_f32(c))),
-            "{mode:?}: a new coordinate is not an f32"
-        );
-        assert!(header(&out).contains("property float x"), "{mode:?}: {}", header(&out));
+        let n = float.positions.len();
+        assert!(out.positions[n..].iter().flat_map(|p| p.iter().copied()).any(|c| !is_f32(c)));
+        let bytes = ply(&out);
+        assert!(header(&bytes).contains("property float x"), "{mode:?}: {}", header(&bytes));
+        let back = read_bytes(&bytes, Some(Format::Ply), &ReadLimits::default()).expect("readable");
+        check_invariants(&float, &back, 1);
+        for (a, b) in out.positions[n..].iter().zip(&back.positions[n..]) {
+            assert_eq!(a.map(|c| c as f32 as f64), *b, "{mode:?}: new vertices rounded to the nearest f32");
+        }
         let out = fill(&double, &params).mesh;
-        check_invariants(&double, &out, 1);
-        let new = &out.positions[double.positions.len()..];
-        assert!(
-            new.iter().any(|p| p.iter().any(|&c| !is_f32(c))),
-            "{mode:?}: the f64 fill was rounded"
-        );
-        assert!(header(&out).contains("property double x"), "{mode:?}: {}", header(&out));
+        assert!(header(&ply(&out)).contains("property double x"), "{mode:?}: {}", header(&ply(&out)));
     }
 }
 
@@ -411,7 +411,7 @@ fn fairing_continuity_outside_one_and_two_is_rejected() {
 
 /// A hole of radius `hole` at the apex of the cylinder of radius `r` (lattice edge `edge`):
 /// the input, and a function filling its loop with `smooth_fill` under given parameters that
-/// returns the fill's RMS distance from the cylinder and its warnings. Asserts that the loop
+/// returns the fill's RMS distance from the cylinder and its notes. Asserts that the loop
 /// has more than `min_edges` edges.
 fn cylinder_hole(r: f64, edge: f64, hole: f64, min_edges: usize) -> (Mesh, impl Fn(&SmoothFillParams) -> (f64, Vec<String>)) {
     let input = cut_hole(&cylinder_lattice(r, edge), Vec3::new(0.0, 0.0, r), hole);

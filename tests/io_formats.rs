@@ -1049,3 +1049,54 @@ fn a_long_opening_comment_block_does_not_hide_the_format() {
     // nothing but comments is still no format
     assert!(matches!(err(comments.as_bytes(), None), MeshIoError::UnknownFormat));
 }
+
+/// The readers note how a file stored the coordinates (PLY's declared type, binary STL's
+/// f32; text formats say nothing), and the PLY writer gives a `float` mesh back as `float`
+/// even when vertices added since are not f32 values: rounded to the nearest f32, the
+/// originals unchanged.
+#[test]
+fn float_coordinates_are_noted_and_written_back_as_float() {
+    let mut mesh = grid(6, 5);
+    let as_f32: Vec<Vec3> = mesh.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
+    let double = write_bytes(&mesh, Format::Ply, &WriteOptions::default()).unwrap();
+    assert_eq!(
+        read_bytes(&double, Some(Format::Ply), &limits()).unwrap().coordinates,
+        Some(ScalarKind::F64)
+    );
+    mesh.positions = as_f32;
+    let float = write_bytes(&mesh, Format::Ply, &WriteOptions::default()).unwrap();
+    let mut read = read_bytes(&float, Some(Format::Ply), &limits()).unwrap();
+    assert_eq!(read.coordinates, Some(ScalarKind::F32));
+    let stl = write_bytes(&mesh, Format::Stl, &WriteOptions { binary: true }).unwrap();
+    assert_eq!(
+        read_bytes(&stl, Some(Format::Stl), &limits()).unwrap().coordinates,
+        Some(ScalarKind::F32)
+    );
+    for format in [Format::Obj, Format::Off] {
+        let text = write_bytes(&mesh, format, &WriteOptions::default()).unwrap();
+        assert_eq!(read_bytes(&text, Some(format), &limits()).unwrap().coordinates, None, "{format:?}");
+    }
+    // a vertex with f64 digits, added to the float mesh: written as float, rounded
+    let added = Vec3::new(0.123456789012345, 0.2, 1.0 / 3.0);
+    read.positions.push(added);
+    read.faces.push([0, 1, read.positions.len() as u32 - 1]);
+    let back = read_bytes(
+        &write_bytes(&read, Format::Ply, &WriteOptions::default()).unwrap(),
+        Some(Format::Ply),
+        &limits(),
+    )
+    .unwrap();
+    assert_eq!(back.coordinates, Some(ScalarKind::F32));
+    assert_eq!(back.positions[..mesh.positions.len()], mesh.positions[..]);
+    assert_eq!(*back.positions.last().unwrap(), added.map(|c| c as f32 as f64));
+    // without the note the same mesh keeps its digits in `double`
+    read.coordinates = None;
+    let back = read_bytes(
+        &write_bytes(&read, Format::Ply, &WriteOptions::default()).unwrap(),
+        Some(Format::Ply),
+        &limits(),
+    )
+    .unwrap();
+    assert_eq!(back.coordinates, Some(ScalarKind::F64));
+    assert_eq!(*back.positions.last().unwrap(), added);
+}

@@ -195,12 +195,6 @@ pub struct FillOutcome {
     pub intermediates: Vec<(usize, relief_fill::ReliefDebug)>,
 }
 
-/// `c` at f32 precision; unchanged where f32 cannot hold it (beyond ±3.4·10³⁸).
-fn round_to_f32(c: f64) -> f64 {
-    let r = c as f32;
-    if r.is_finite() { r as f64 } else { c }
-}
-
 /// Fills the selected holes of a validated mesh. Original vertices and faces are copied
 /// unchanged and in order; new ones are appended (DESIGN §2.9). Holes are filled in parallel;
 /// the output does not depend on the number of threads.
@@ -329,14 +323,6 @@ fn fill(
     let added_vertices: usize = patches.iter().flatten().map(|p| p.0.new_positions.len()).sum();
     let added_faces: usize = patches.iter().flatten().map(|p| p.0.faces.len()).sum();
     let has_props = !mesh.vertex_props.is_empty();
-    // New vertices take the originals' precision: when every original coordinate is exactly
-    // an f32 (a scan stored as `float`), the fill's coordinates are rounded to f32 too, so the
-    // output is written as `float` like its input (PLY writes `float` only when that is
-    // lossless) instead of doubling every coordinate's size for digits the input never had.
-    let f32_originals = mesh
-        .positions
-        .iter()
-        .all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits()));
     let mut out = match source {
         Cow::Borrowed(m) => Mesh::with_capacity_from(m, added_vertices, added_faces),
         Cow::Owned(mut m) => {
@@ -372,7 +358,6 @@ fn fill(
         let l = &loops[li];
         let offset = out.positions.len() as u32;
         for &p in &patch.new_positions {
-            let p = if f32_originals { p.map(round_to_f32) } else { p };
             // Interpolation weights matter only when there are extra properties to carry.
             // (the originals keep their indices in `out`)
             let weights = if has_props {

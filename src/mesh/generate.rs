@@ -168,6 +168,7 @@ pub fn compact(mesh: &Mesh, faces: Vec<[u32; 3]>) -> Mesh {
         positions,
         faces,
         vertex_props,
+        coordinates: mesh.coordinates,
     }
 }
 

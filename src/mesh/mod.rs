@@ -60,12 +60,24 @@ pub struct VertexProperty {
 
 /// An indexed triangle mesh. Faces are counter-clockwise seen from outside (consistent
 /// orientation is checked by [`topology::Topology::build`]).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct Mesh {
     pub positions: Vec<Vec3>,
     pub faces: Vec<[u32; 3]>,
     /// Extra per-vertex properties, each with `positions.len()` values.
     pub vertex_props: Vec<VertexProperty>,
+    /// The scalar type the file stored the coordinates as, when it said (PLY `float` or
+    /// `double`, binary STL's f32; `None` for text formats and meshes built in memory), so a
+    /// writer can give a `float` scan back as `float` even after vertices were added.
+    pub coordinates: Option<ScalarKind>,
+}
+
+/// Meshes are equal when their geometry and properties are: how a file stored the coordinates
+/// is a hint for writers, not part of the mesh.
+impl PartialEq for Mesh {
+    fn eq(&self, other: &Mesh) -> bool {
+        self.positions == other.positions && self.faces == other.faces && self.vertex_props == other.vertex_props
+    }
 }
 
 impl Mesh {
@@ -74,6 +86,7 @@ impl Mesh {
             positions,
             faces,
             vertex_props: Vec::new(),
+            coordinates: None,
         }
     }
 
@@ -121,6 +134,7 @@ impl Mesh {
             positions,
             faces,
             vertex_props,
+            coordinates: mesh.coordinates,
         }
     }
 

@@ -348,6 +348,7 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
         positions,
         faces,
         vertex_props,
+        coordinates: None,
     })
 }
 

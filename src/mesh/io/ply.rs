@@ -36,8 +36,8 @@
 //!
 //! # What is written
 //! `x y z` as `float` when every coordinate is exactly an `f32` (lossless and half the
-//! size; the fill rounds its new vertices to f32 when the originals are, so a filled `float`
-//! scan stays `float`), else `double`; the extra properties with their own types; faces as
+//! size) or the mesh was read from a `float` file (so a filled `float` scan stays `float`, its
+//! new vertices rounded to f32), else `double`; the extra properties with their own types; faces as
 //! `list uchar int vertex_indices` (`uint` beyond 2^31 vertices). Text values use Rust's
 //! shortest round-trip formatting, so any write → read → write is byte-identical.
 
@@ -269,11 +269,14 @@ struct Plan {
     vertex_count: u64,
     face_count: u64,
     prop_names: Vec<(String, ScalarKind)>,
+    /// The scalar types of `x`, `y` and `z`.
+    coordinate_kinds: [Option<ScalarKind>; 3],
 }
 
 fn plan(header: &Header) -> Result<Plan, MeshIoError> {
     let mut elems = Vec::new();
     let mut prop_names = Vec::new();
+    let mut coordinate_kinds = [None; 3];
     let (mut vertex_count, mut face_count) = (0u64, 0u64);
     for (name, def) in &header.elements {
         let role = match name.as_str() {
@@ -303,11 +306,15 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
                         }
                         _ => Slot::Skip,
                     };
-                    match slot {
-                        Slot::X => seen[0] = true,
-                        Slot::Y => seen[1] = true,
-                        Slot::Z => seen[2] = true,
-                        _ => {}
+                    let axis = match slot {
+                        Slot::X => Some(0),
+                        Slot::Y => Some(1),
+                        Slot::Z => Some(2),
+                        _ => None,
+                    };
+                    if let Some(a) = axis {
+                        seen[a] = true;
+                        coordinate_kinds[a] = Some(kind);
                     }
                     PropPlan { kind, count: None, slot }
                 }
@@ -395,6 +402,7 @@ fn plan(header: &Header) -> Result<Plan, MeshIoError> {
         vertex_count,
         face_count,
         prop_names,
+        coordinate_kinds,
     })
 }
 
@@ -533,10 +541,16 @@ pub(crate) fn read<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result
         .zip(b.props)
         .map(|((name, kind), values)| VertexProperty { name, kind, values })
         .collect();
+    // One stored type for all three axes, or no hint (integer or mixed coordinates).
+    let coordinates = match plan.coordinate_kinds {
+        [Some(k), Some(y), Some(z)] if k == y && k == z && matches!(k, ScalarKind::F32 | ScalarKind::F64) => Some(k),
+        _ => None,
+    };
     Ok(Mesh {
         positions: b.positions,
         faces: b.faces,
         vertex_props,
+        coordinates,
     })
 }
 
@@ -857,10 +871,16 @@ pub fn write<W: Write>(mesh: &Mesh, out: &mut W, encoding: PlyEncoding) -> Resul
             return Err(bad(format!("property '{}' of vertex {i} is {v}, not a {:?}", p.name, p.kind)));
         }
     }
-    let pos_kind = if mesh
-        .positions
-        .iter()
-        .all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits()))
+    // `float` when that is lossless, or when the mesh came from a `float` file: vertices
+    // added since (a fill's) are then rounded to f32 as the originals were, instead of the
+    // whole file doubling in size for their digits. Values past f32's range stay `double`.
+    let from_float =
+        mesh.coordinates == Some(ScalarKind::F32) && mesh.positions.iter().all(|p| p.iter().all(|c| c.abs() <= f32::MAX as f64));
+    let pos_kind = if from_float
+        || mesh
+            .positions
+            .iter()
+            .all(|p| p.iter().all(|&c| (c as f32 as f64).to_bits() == c.to_bits()))
     {
         ScalarKind::F32
     } else {

@@ -18,7 +18,7 @@ use std::io::{Read, Write};
 
 use super::input::{Input, excerpt, token_str, tokens};
 use super::{DETECT_BYTES, Format, Location, MeshIoError, ReadLimits, check_writable, prealloc, push_f64};
-use crate::mesh::{Mesh, Vec3};
+use crate::mesh::{Mesh, ScalarKind, Vec3};
 
 const F: Format = Format::Stl;
 const MAX_LINE: usize = 1 << 20;
@@ -206,7 +206,10 @@ fn read_binary<R: Read>(input: &mut Input<R>, limits: &ReadLimits) -> Result<Mes
             message: format!("data continues after the {n} declared triangles"),
         });
     }
-    Ok(w.finish())
+    // binary STL stores f32 coordinates
+    let mut mesh = w.finish();
+    mesh.coordinates = Some(ScalarKind::F32);
+    Ok(mesh)
 }
 
 #[derive(Clone, Copy, PartialEq, Debug)]
