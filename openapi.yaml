@@ -702,7 +702,7 @@ components:
           description: The outer boundary of an open scan (never filled by `auto`).
     FillReport:
       type: object
-      required: [mode, loops, holes, warnings, notes, seconds]
+      required: [mode, loops, holes, warnings, seconds]
       properties:
         failed:
           type: array

@@ -301,8 +301,8 @@ fn main() {
         let h = &out.report.holes[0];
         let stages: Vec<f64> = SMOOTH_STAGES.iter().map(|s| stage(&out, s)).collect();
         let mut note = format!("mesh {} v, gen {gen_s:.1} s", prep.mesh.positions.len());
-        if !h.warnings.is_empty() {
-            note += &format!("; {}", h.warnings.join("; "));
+        for w in h.warnings.iter().chain(&h.notes) {
+            note += &format!("; {w}");
         }
         rows.push(Row {
             label: format!("r={r:.0}"),
@@ -394,7 +394,7 @@ fn main() {
                     if !h.relief {
                         note += "; NO RELIEF (smooth fallback)";
                     }
-                    for w in &h.warnings {
+                    for w in h.warnings.iter().chain(&h.notes) {
                         note += &format!("; {w}");
                     }
                     let x = dom.map_or(d, |v| v as f64);
@@ -462,7 +462,7 @@ fn main() {
             let h = &out.report.holes[0];
             let stages: Vec<f64> = RELIEF_STAGES.iter().map(|s| stage(&out, s)).collect();
             let mut note = format!("{mode:?}; relief {}", h.relief);
-            for w in &h.warnings {
+            for w in h.warnings.iter().chain(&h.notes) {
                 note += &format!("; {w}");
             }
             srows.push(Row {
