@@ -238,14 +238,16 @@ pub(crate) fn token_str(tok: &[u8]) -> Option<&str> {
     std::str::from_utf8(tok).ok()
 }
 
-/// Short printable excerpt of untrusted bytes for an error message. Control characters are
-/// escaped (`\u{0}`), not dropped: a token that fails to parse because of an invisible byte
-/// would otherwise be quoted as a valid-looking number.
+/// Short printable excerpt of untrusted bytes for an error message. Control characters and
+/// the invisible formatting ones (zero-width spaces and joiners, direction marks, the BOM)
+/// are escaped (`\u{0}`, `\u{200b}`), not dropped: a token that fails to parse because of an
+/// invisible character would otherwise be quoted as a valid-looking number.
 pub(crate) fn excerpt(bytes: &[u8]) -> String {
     let cut = &bytes[..bytes.len().min(40)];
     let mut s = String::new();
     for c in String::from_utf8_lossy(cut).chars() {
-        if c.is_control() {
+        let invisible = matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2060}'..='\u{2064}' | '\u{feff}');
+        if c.is_control() || invisible {
             s.extend(c.escape_default());
         } else {
             s.push(c);
@@ -265,6 +267,7 @@ mod tests {
     fn excerpt_escapes_control_bytes_and_cuts_long_tokens() {
         assert_eq!(excerpt(b"0.0\x0042"), "0.0\\u{0}42");
         assert_eq!(excerpt(b"1\t2"), "1\\t2");
+        assert_eq!(excerpt("0.5\u{200b}".as_bytes()), "0.5\\u{200b}");
         assert_eq!(excerpt(&[b'7'; 50]), format!("{}…", "7".repeat(40)));
     }
 
