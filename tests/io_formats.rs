@@ -1056,16 +1056,11 @@ fn a_long_opening_comment_block_does_not_hide_the_format() {
 /// originals unchanged.
 #[test]
 fn float_coordinates_are_noted_and_written_back_as_float() {
+    let ply_back = |m: &Mesh| read_bytes(&ply_bytes(m, PlyEncoding::BinaryLittleEndian), Some(Format::Ply), &limits()).unwrap();
     let mut mesh = grid(6, 5);
-    let as_f32: Vec<Vec3> = mesh.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
-    let double = write_bytes(&mesh, Format::Ply, &WriteOptions::default()).unwrap();
-    assert_eq!(
-        read_bytes(&double, Some(Format::Ply), &limits()).unwrap().coordinates,
-        Some(ScalarKind::F64)
-    );
-    mesh.positions = as_f32;
-    let float = write_bytes(&mesh, Format::Ply, &WriteOptions::default()).unwrap();
-    let mut read = read_bytes(&float, Some(Format::Ply), &limits()).unwrap();
+    assert_eq!(ply_back(&mesh).coordinates, Some(ScalarKind::F64));
+    mesh.positions = mesh.positions.iter().map(|p| p.map(|c| c as f32 as f64)).collect();
+    let mut read = ply_back(&mesh);
     assert_eq!(read.coordinates, Some(ScalarKind::F32));
     let stl = write_bytes(&mesh, Format::Stl, &WriteOptions { binary: true }).unwrap();
     assert_eq!(
@@ -1080,23 +1075,13 @@ fn float_coordinates_are_noted_and_written_back_as_float() {
     let added = Vec3::new(0.123456789012345, 0.2, 1.0 / 3.0);
     read.positions.push(added);
     read.faces.push([0, 1, read.positions.len() as u32 - 1]);
-    let back = read_bytes(
-        &write_bytes(&read, Format::Ply, &WriteOptions::default()).unwrap(),
-        Some(Format::Ply),
-        &limits(),
-    )
-    .unwrap();
+    let back = ply_back(&read);
     assert_eq!(back.coordinates, Some(ScalarKind::F32));
     assert_eq!(back.positions[..mesh.positions.len()], mesh.positions[..]);
     assert_eq!(*back.positions.last().unwrap(), added.map(|c| c as f32 as f64));
     // without the note the same mesh keeps its digits in `double`
     read.coordinates = None;
-    let back = read_bytes(
-        &write_bytes(&read, Format::Ply, &WriteOptions::default()).unwrap(),
-        Some(Format::Ply),
-        &limits(),
-    )
-    .unwrap();
+    let back = ply_back(&read);
     assert_eq!(back.coordinates, Some(ScalarKind::F64));
     assert_eq!(*back.positions.last().unwrap(), added);
 }

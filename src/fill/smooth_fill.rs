@@ -59,7 +59,7 @@ pub struct HolePatch {
     pub base: u32,
     pub new_positions: Vec<Vec3>,
     pub faces: Vec<[u32; 3]>,
-    /// For each new vertex, loop vertices and weights to interpolate extra properties from.
+    /// Time spent in each stage of this hole's fill (the relief stages append theirs).
     pub stage_times: Vec<StageTime>,
     /// What needs a look: the fill is worse for it, or may be.
     pub warnings: Vec<String>,

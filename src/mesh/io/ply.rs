@@ -37,8 +37,8 @@
 //! # What is written
 //! `x y z` as `float` when every coordinate is exactly an `f32` (lossless and half the
 //! size) or the mesh was read from a `float` file (so a filled `float` scan stays `float`, its
-//! new vertices rounded to f32), else `double`; the extra properties with their own types; faces as
-//! `list uchar int vertex_indices` (`uint` beyond 2^31 vertices). Text values use Rust's
+//! new vertices rounded to f32), else `double`; the extra properties with their own types;
+//! faces as `list uchar int vertex_indices` (`uint` beyond 2^31 vertices). Text values use Rust's
 //! shortest round-trip formatting, so any write → read → write is byte-identical.
 
 use std::io::{Cursor, Read, Write};
