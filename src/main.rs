@@ -22,6 +22,7 @@ struct Cli {
 enum Command {
     /// List the boundary loops of a mesh and which are holes.
     Holes {
+        /// Mesh to inspect (PLY, OBJ, OFF or STL)
         file: PathBuf,
         /// Print JSON instead of a table.
         #[arg(long)]
@@ -29,7 +30,9 @@ enum Command {
     },
     /// Convert between formats (by the output's extension).
     Convert {
+        /// Mesh to read (PLY, OBJ, OFF or STL)
         input: PathBuf,
+        /// File to write; its extension picks the format
         output: PathBuf,
         /// Write text instead of binary where the format has both.
         #[arg(long)]
@@ -37,6 +40,7 @@ enum Command {
     },
     /// Fill the holes of a mesh.
     Fill {
+        /// Mesh with holes (PLY, OBJ, OFF or STL)
         input: PathBuf,
         /// Output file; its extension picks the format unless the params say otherwise.
         #[arg(short, long)]
