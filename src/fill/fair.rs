@@ -8,7 +8,7 @@
 //! are the discrete bi-Laplace equation, symmetric positive definite once the loop is fixed.
 
 use crate::geometry::laplacian::{cotan_weights, vertex_areas};
-use crate::geometry::sparse::SpdSolver;
+use crate::geometry::sparse::{Assembly, SpdSolver};
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
@@ -58,7 +58,7 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
     // Rows of Lc for the vertices whose Laplacian enters the energy.
     let in_energy = free_or_adjacent(free, &topo);
     let mean_area = areas.iter().sum::<f64>() / n as f64;
-    let mut triplets: Vec<(usize, usize, f64)> = Vec::with_capacity(nfree * 25);
+    let mut matrix = Assembly::new(nfree, true);
     let mut rhs = vec![Vec3::zeros(); nfree];
     let mut row: Vec<(u32, f64)> = Vec::with_capacity(16);
     for k in 0..n as u32 {
@@ -85,17 +85,17 @@ pub fn fair_with_data_weights(positions: &mut [Vec3], faces: &[[u32; 3]], free: 
         }
         row[0].1 = diag;
         let inv_a = 1.0 / areas[k as usize].max(1e-12 * mean_area).max(f64::MIN_POSITIVE);
-        push_energy_row(&row, inv_a, positions, &free_index, &mut triplets, &mut rhs);
+        push_energy_row(&row, inv_a, positions, &free_index, &mut matrix, &mut rhs);
     }
     for v in 0..n {
         let fi = free_index[v];
         if fi != u32::MAX && data_weights[v] > 0.0 {
             let w = data_weights[v] * areas[v].max(1e-12 * mean_area);
-            triplets.push((fi as usize, fi as usize, w));
+            matrix.add(fi as usize, fi as usize, w);
             rhs[fi as usize] += positions[v] * w;
         }
     }
-    solve_free(positions, &free_index, nfree, &triplets, &rhs)?;
+    solve_free(positions, &free_index, matrix, &rhs)?;
     Ok(guarded)
 }
 
@@ -137,7 +137,7 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
     let mut acc: Vec<f64> = vec![0.0; n];
     let mut listed = vec![false; n];
     let mut touched: Vec<u32> = Vec::new();
-    let mut triplets: Vec<(usize, usize, f64)> = Vec::with_capacity(nfree * 60);
+    let mut matrix = Assembly::new(nfree, true);
     let mut rhs = vec![Vec3::zeros(); nfree];
     for i in 0..n as u32 {
         if topo.is_boundary_vertex(i) {
@@ -169,10 +169,10 @@ pub fn fair_patch_curvature(positions: &mut [Vec3], faces: &[[u32; 3]], free: &[
                 listed[v as usize] = false;
             }
             touched.clear();
-            push_energy_row(&row, w, positions, &free_index, &mut triplets, &mut rhs);
+            push_energy_row(&row, w, positions, &free_index, &mut matrix, &mut rhs);
         }
     }
-    solve_free(positions, &free_index, nfree, &triplets, &rhs)?;
+    solve_free(positions, &free_index, matrix, &rhs)?;
     Ok(guarded)
 }
 
@@ -204,14 +204,14 @@ fn free_indices(free: &[bool]) -> (Vec<u32>, usize) {
 }
 
 /// Adds the energy term `w·|Σ_j row_j·x_j|²` to the normal equations over the free vertices
-/// (lower triangle of the matrix in `triplets`, right-hand side `rhs`): the fixed vertices'
+/// (lower triangle of `matrix`, right-hand side `rhs`): the fixed vertices'
 /// part of the row moves to the right-hand side.
 fn push_energy_row(
     row: &[(u32, f64)],
     w: f64,
     positions: &[Vec3],
     free_index: &[u32],
-    triplets: &mut Vec<(usize, usize, f64)>,
+    matrix: &mut Assembly,
     rhs: &mut [Vec3],
 ) {
     let mut fixed = Vec3::zeros();
@@ -229,7 +229,7 @@ fn push_energy_row(
         for &(j, cj) in row {
             let fj = free_index[j as usize];
             if fj != u32::MAX && fj <= fi {
-                triplets.push((fi as usize, fj as usize, ci * cj * w));
+                matrix.add(fi as usize, fj as usize, ci * cj * w);
             }
         }
     }
@@ -239,11 +239,10 @@ fn push_energy_row(
 fn solve_free(
     positions: &mut [Vec3],
     free_index: &[u32],
-    nfree: usize,
-    triplets: &[(usize, usize, f64)],
+    matrix: Assembly,
     rhs: &[Vec3],
 ) -> Result<(), FairError> {
-    let solver = SpdSolver::new(nfree, triplets).map_err(|e| FairError::Solve(e.to_string()))?;
+    let solver = SpdSolver::factor(matrix).map_err(|e| FairError::Solve(e.to_string()))?;
     let x = solver.solve(rhs).map_err(|e| FairError::Solve(e.to_string()))?;
     for (p, &fi) in positions.iter_mut().zip(free_index) {
         if fi != u32::MAX {

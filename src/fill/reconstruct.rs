@@ -14,7 +14,7 @@
 //! thesis' Dirichlet solution (its normal equations). One sparse Cholesky factorization.
 
 use crate::geometry::laplacian::DirichletSystem;
-use crate::geometry::sparse::{SolveError, SpdSolver};
+use crate::geometry::sparse::{Assembly, SolveError, SpdSolver};
 use crate::mesh::Vec3;
 
 /// `μ` for a cut-off wavelength.
@@ -45,11 +45,11 @@ fn symmetric_rows(n: usize, lower: &[(usize, usize, f64)]) -> Vec<Vec<(usize, f6
 
 /// Appends the lower triangle of `scale · rᵀr` for one sparse row `r` (its contribution to a
 /// least-squares normal matrix).
-fn push_row_square(row: &[(usize, f64)], scale: f64, trip: &mut Vec<(usize, usize, f64)>) {
+fn push_row_square(row: &[(usize, f64)], scale: f64, matrix: &mut Assembly) {
     for &(j, lj) in row {
         for &(k, lk) in row {
             if k <= j {
-                trip.push((j, k, lj * lk * scale));
+                matrix.add(j, k, lj * lk * scale);
             }
         }
     }
@@ -74,10 +74,10 @@ impl Reconstruction {
     pub fn new(sys: DirichletSystem, mu: f64, extra: Vec<ExtraRow>) -> Result<Self, SolveError> {
         let n = sys.dim();
         let rows = symmetric_rows(n, &sys.lower);
-        let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+        let mut matrix = Assembly::new(n, true);
         for (i, row) in rows.iter().enumerate() {
-            push_row_square(row, 1.0 / sys.areas[i].max(f64::MIN_POSITIVE), &mut trip);
-            trip.push((i, i, mu * sys.areas[i]));
+            push_row_square(row, 1.0 / sys.areas[i].max(f64::MIN_POSITIVE), &mut matrix);
+            matrix.add(i, i, mu * sys.areas[i]);
         }
         for row in &extra {
             let free_part: Vec<(usize, f64)> = row
@@ -86,9 +86,9 @@ impl Reconstruction {
                 .filter(|&&(v, _)| sys.row_of[v as usize] != u32::MAX)
                 .map(|&(v, c)| (sys.row_of[v as usize] as usize, c))
                 .collect();
-            push_row_square(&free_part, row.weight, &mut trip);
+            push_row_square(&free_part, row.weight, &mut matrix);
         }
-        let solver = SpdSolver::new(n, &trip)?;
+        let solver = SpdSolver::factor(matrix)?;
         Ok(Reconstruction {
             sys,
             rows,
@@ -156,15 +156,15 @@ impl BilaplacianLowpass {
         let raw = crate::geometry::laplacian::vertex_areas(positions, topo);
         let mean_area = raw.iter().sum::<f64>() / n.max(1) as f64;
         let areas: Vec<f64> = raw.iter().map(|&a| a.max(1e-12 * mean_area).max(f64::MIN_POSITIVE)).collect();
-        let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(n * 40);
+        let mut matrix = Assembly::new(n, true);
         for (k, row) in symmetric_rows(n, &lower).iter().enumerate() {
-            push_row_square(row, t / areas[k], &mut trip);
+            push_row_square(row, t / areas[k], &mut matrix);
         }
         for (i, &a) in areas.iter().enumerate() {
-            trip.push((i, i, a));
+            matrix.add(i, i, a);
         }
         Ok(BilaplacianLowpass {
-            solver: SpdSolver::new(n, &trip)?,
+            solver: SpdSolver::factor(matrix)?,
             areas,
         })
     }

@@ -30,4 +30,4 @@ pub use laplacian::{
 pub use parameterize::{
     ParamError, ParamStats, flipped_triangles, mean_value_unit_square, mean_value_unit_square_with_stats, uv_triangle_orientations,
 };
-pub use sparse::{LuSolver, SolveError, SpdSolver, lu_solve};
+pub use sparse::{Assembly, LuSolver, SolveError, SpdSolver, lu_solve};

@@ -3,8 +3,9 @@
 //! [`lu_solve`] (sparse LU with partial pivoting) for the non-symmetric mean-value system of
 //! DESIGN §2.6.
 //!
-//! Matrices are given as `(row, col, value)` triplets; duplicates are summed (faer's
-//! `try_new_from_triplets` semantics), so assembly can simply push one triplet per half-edge.
+//! Matrices are given as `(row, col, value)` triplets, or added entry by entry to an
+//! [`Assembly`]; duplicates are summed (faer's `try_new_from_triplets` semantics), so
+//! assembly can simply add one contribution per half-edge.
 //!
 //! # Parallelism
 //! faer reads its *process-wide* parallelism setting (`faer::set_global_parallelism`) in every
@@ -60,70 +61,116 @@ pub enum SolveError {
     Backend(String),
 }
 
-/// Checks triplets against `n` and builds the faer matrix (duplicates summed, in input order).
-/// With `lower_only`, entries strictly above the diagonal are dropped.
+/// A sparse matrix summed as it is assembled: each entry's contributions are added in the
+/// order they arrive, and only the distinct entries are kept. The least-squares systems of
+/// the fill (bi-Laplacians, `LᵀA⁻¹L` normal equations) arrive as ~30 duplicate-heavy
+/// contributions per row; kept as triplets (24 bytes each) and then copied once more for
+/// the column sort, they were the largest allocation of a relief fill (massif: 87 MB of a
+/// 35-edge hole's 308 MB heap peak), where the distinct entries take about a tenth of that.
 ///
-/// A counting sort by column into contiguous (row, value) pairs, then per column a sum of the
-/// duplicates through a row → slot map and a sort of the distinct rows: the bi-Laplacian
-/// systems arrive as ~30 duplicate-heavy triplets per row, and faer's generic constructor (an
-/// index sort that reads the triplets indirectly) spent more time here than in the
-/// factorization; a stable sort of each column's triplets by row still took 8 % of a relief
-/// fill's instructions (callgrind, public voronoi case).
-fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
-    let mut col_start = vec![0usize; n + 1];
-    for &(row, col, val) in triplets {
-        if row >= n || col >= n {
-            return Err(SolveError::IndexOutOfRange { row, col, n });
+/// With `lower_only`, entries strictly above the diagonal are validated and dropped (the
+/// [`SpdSolver`] reads the lower triangle).
+pub struct Assembly {
+    n: usize,
+    lower_only: bool,
+    /// Per column, the distinct rows with their sums, in order of first arrival.
+    columns: Vec<Vec<(u32, f64)>>,
+    /// Row → position maps of the columns longer than [`Assembly::SCAN`] (a high-valence
+    /// vertex, the pole of a UV sphere), which a linear search would make quadratic.
+    index: Vec<Option<Box<std::collections::HashMap<u32, u32>>>>,
+    /// The first invalid contribution, reported when the matrix is built.
+    error: Option<SolveError>,
+}
+
+impl Assembly {
+    /// Column length up to which a contribution finds its entry by linear search.
+    const SCAN: usize = 32;
+
+    pub fn new(n: usize, lower_only: bool) -> Self {
+        Assembly {
+            n,
+            lower_only,
+            columns: vec![Vec::new(); n],
+            index: Vec::new(),
+            error: None,
+        }
+    }
+
+    /// Adds `val` to entry `(row, col)`. An index outside the matrix or a non-finite value is
+    /// recorded (the first one is the error of [`Assembly::into_matrix`]) and skipped.
+    pub fn add(&mut self, row: usize, col: usize, val: f64) {
+        if self.error.is_some() {
+            return;
+        }
+        if row >= self.n || col >= self.n {
+            self.error = Some(SolveError::IndexOutOfRange { row, col, n: self.n });
+            return;
         }
         if !val.is_finite() {
-            return Err(SolveError::NonFiniteEntry { row, col });
+            self.error = Some(SolveError::NonFiniteEntry { row, col });
+            return;
         }
-        if !(lower_only && row < col) {
-            col_start[col + 1] += 1;
+        if self.lower_only && row < col {
+            return;
         }
-    }
-    for c in 0..n {
-        col_start[c + 1] += col_start[c];
-    }
-    let mut next = col_start.clone();
-    let mut pairs = vec![(0usize, 0.0f64); col_start[n]];
-    for &(row, col, val) in triplets {
-        if !(lower_only && row < col) {
-            pairs[next[col]] = (row, val);
-            next[col] += 1;
-        }
-    }
-    let mut col_ptr = Vec::with_capacity(n + 1);
-    let mut row_idx = Vec::with_capacity(pairs.len());
-    let mut values = Vec::with_capacity(pairs.len());
-    col_ptr.push(0usize);
-    // Per column, duplicates are summed in input order through a row → slot map (the same
-    // additions, in the same order, as a stable sort by row followed by a running sum), then
-    // the column's distinct rows are sorted.
-    let mut slot = vec![usize::MAX; n];
-    let mut column: Vec<(usize, f64)> = Vec::new();
-    for c in 0..n {
-        column.clear();
-        for &(row, val) in &pairs[col_start[c]..col_start[c + 1]] {
-            match slot[row] {
-                usize::MAX => {
-                    slot[row] = column.len();
-                    column.push((row, val));
-                }
-                at => column[at].1 += val,
+        let column = &mut self.columns[col];
+        let r = row as u32;
+        let at = if column.len() <= Assembly::SCAN {
+            column.iter().position(|e| e.0 == r)
+        } else {
+            if self.index.is_empty() {
+                self.index.resize_with(self.n, || None);
             }
+            let map = self.index[col].get_or_insert_with(|| {
+                Box::new(column.iter().enumerate().map(|(i, e)| (e.0, i as u32)).collect())
+            });
+            let at = map.get(&r).map(|&i| i as usize);
+            if at.is_none() {
+                map.insert(r, column.len() as u32);
+            }
+            at
+        };
+        match at {
+            Some(i) => column[i].1 += val,
+            None => column.push((r, val)),
         }
-        for &(row, _) in &column {
-            slot[row] = usize::MAX;
-        }
-        // rows are distinct: an unstable sort gives the one order
-        column.sort_unstable_by_key(|p| p.0);
-        row_idx.extend(column.iter().map(|p| p.0));
-        values.extend(column.iter().map(|p| p.1));
-        col_ptr.push(row_idx.len());
     }
-    let symbolic = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-    Ok(SparseColMat::new(symbolic, values))
+
+    /// The faer matrix (each column's rows sorted; with `lower`, only its lower triangle), or
+    /// the first invalid contribution.
+    fn into_matrix(self, lower: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        drop(self.index);
+        let nnz = self.columns.iter().map(Vec::len).sum();
+        let mut col_ptr = Vec::with_capacity(self.n + 1);
+        let mut row_idx = Vec::with_capacity(nnz);
+        let mut values = Vec::with_capacity(nnz);
+        col_ptr.push(0usize);
+        for (c, mut column) in self.columns.into_iter().enumerate() {
+            if lower && !self.lower_only {
+                column.retain(|p| p.0 as usize >= c);
+            }
+            // rows are distinct: an unstable sort gives the one order
+            column.sort_unstable_by_key(|p| p.0);
+            row_idx.extend(column.iter().map(|p| p.0 as usize));
+            values.extend(column.iter().map(|p| p.1));
+            col_ptr.push(row_idx.len());
+        }
+        let symbolic = SymbolicSparseColMat::new_checked(self.n, self.n, col_ptr, None, row_idx);
+        Ok(SparseColMat::new(symbolic, values))
+    }
+}
+
+/// Checks triplets against `n` and builds the faer matrix (duplicates summed, in input order;
+/// see [`Assembly`]). With `lower_only`, entries strictly above the diagonal are dropped.
+fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
+    let mut a = Assembly::new(n, lower_only);
+    for &(row, col, val) in triplets {
+        a.add(row, col, val);
+    }
+    a.into_matrix(false)
 }
 
 fn check_rhs(rhs: &[f64], expected: usize) -> Result<(), SolveError> {
@@ -174,7 +221,18 @@ impl SpdSolver {
     /// triangle (`row ≥ col`) may be given: entries strictly above the diagonal are ignored
     /// (so an upper-only assembly would be wrong). Indices and values are validated.
     pub fn new(n: usize, triplets: &[(usize, usize, f64)]) -> Result<Self, SolveError> {
-        let a = build_matrix(n, triplets, true)?;
+        let mut a = Assembly::new(n, true);
+        for &(row, col, val) in triplets {
+            a.add(row, col, val);
+        }
+        Self::factor(a)
+    }
+
+    /// Factors the symmetric matrix of an [`Assembly`] (its lower triangle; an assembly made
+    /// with `lower_only` keeps nothing else).
+    pub fn factor(assembly: Assembly) -> Result<Self, SolveError> {
+        let n = assembly.n;
+        let a = assembly.into_matrix(true)?;
         if n == 0 {
             return Ok(SpdSolver { n, llt: None });
         }
@@ -331,6 +389,44 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A column longer than the linear-search limit (a high-valence vertex) switches to a row
+    /// map mid-assembly and still sums every entry in input order; the first invalid
+    /// contribution is the error, whatever follows it.
+    #[test]
+    fn assembly_sums_long_columns_and_reports_the_first_bad_entry() {
+        let n = 120;
+        let mut triplets = Vec::new();
+        for t in 0..900usize {
+            // column 3 receives 100 distinct rows, each several times, out of order
+            let row = (37 * t + 11) % 100 + 20;
+            triplets.push((row, 3, (t as f64).sin()));
+            triplets.push((t % n, t % n, 1.0 + 0.25 * t as f64));
+        }
+        let m = build_matrix(n, &triplets, true).unwrap();
+        let mut dense = vec![vec![0.0f64; n]; n];
+        for &(r, c, v) in &triplets {
+            dense[r][c] += v;
+        }
+        let (ptr, rows, vals) = (m.symbolic().col_ptr(), m.symbolic().row_idx(), m.val());
+        assert_eq!(ptr[4] - ptr[3], 101, "column 3: 100 rows below the diagonal and the diagonal");
+        for c in 0..n {
+            let col_rows = &rows[ptr[c]..ptr[c + 1]];
+            assert!(col_rows.windows(2).all(|w| w[0] < w[1]), "column {c} not sorted");
+            for (i, &r) in col_rows.iter().enumerate() {
+                assert_eq!(vals[ptr[c] + i], dense[r][c], "entry ({r}, {c})");
+            }
+        }
+        let mut a = Assembly::new(4, true);
+        a.add(0, 0, 1.0);
+        a.add(1, 3, f64::NAN); // above the diagonal, still checked
+        a.add(7, 0, 1.0);
+        assert_eq!(SpdSolver::factor(a).unwrap_err(), SolveError::NonFiniteEntry { row: 1, col: 3 });
+        let mut a = Assembly::new(4, true);
+        a.add(9, 0, 1.0);
+        a.add(0, 0, f64::INFINITY);
+        assert_eq!(SpdSolver::factor(a).unwrap_err(), SolveError::IndexOutOfRange { row: 9, col: 0, n: 4 });
     }
 
     #[test]
