@@ -5,7 +5,11 @@
 //! Floater's mean-value weights `ωᵢⱼ = (tan(αᵢⱼ/2) + tan(βᵢⱼ/2)) / rᵢⱼ` (`αᵢⱼ, βᵢⱼ` the angles
 //! at `i` on either side of edge `ij`, `rᵢⱼ = |vᵢ − vⱼ|`). The weights are positive, so by
 //! Tutte/Floater the map is a bijection onto the (convex) square for a disk: no flipped
-//! triangle. One sparse LU solve (non-symmetric system) gives u and v together.
+//! triangle. The non-symmetric system is solved by one sparse LU solve (u and v together), or,
+//! past [`ITERATIVE_MIN_UNKNOWNS`] interior vertices, by GMRES preconditioned with the
+//! Cholesky factor of its symmetrized weights (about 22 steps to a residual of 1e-14; the LU
+//! again if that does not converge): faer's LU factors of a large domain's system were a relief
+//! fill's largest allocation (about 300 MB of a 70-edge hole's 1 GB heap peak).
 //!
 //! Limitation (inherent to fixed convex boundaries): a face whose three vertices all lie on
 //! the outer loop *on the same side of the square* (an "ear" between two boundary edges)
@@ -15,7 +19,7 @@
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
-use super::sparse::{SolveError, lu_solve};
+use super::sparse::{Assembly, SolveError, SparseMatrix, SpdSolver, gmres_solve_columns, lu_solve};
 
 /// Largest `tan(θ/2)` used (θ → π at a nearly flat corner); larger values are clamped.
 const TAN_HALF_MAX: f64 = 1e6;
@@ -52,6 +56,9 @@ pub struct ParamStats {
     /// Interior vertices whose mean-value weights all vanished (only degenerate faces) and that
     /// fell back to uniform weights, plus skipped zero-length edge contributions.
     pub guarded: usize,
+    /// GMRES steps of the two solves (u, v); `None` when the system went to the sparse LU
+    /// (below [`ITERATIVE_MIN_UNKNOWNS`], or when GMRES did not converge).
+    pub iterations: Option<[usize; 2]>,
 }
 
 /// Maps the disk `topo` with outer boundary loop `outer` to the unit square (DESIGN §2.6); see
@@ -70,6 +77,31 @@ pub fn mean_value_unit_square_with_stats(
     topo: &Topology,
     outer: &[u32],
 ) -> Result<(Vec<[f64; 2]>, ParamStats), ParamError> {
+    mean_value_map(positions, topo, outer, InteriorSolve::BySize)
+}
+
+/// How the interior system is solved.
+#[derive(Clone, Copy, PartialEq)]
+enum InteriorSolve {
+    /// The LU up to [`ITERATIVE_MIN_UNKNOWNS`], GMRES past it.
+    BySize,
+    #[cfg(test)]
+    Iterative,
+    #[cfg(test)]
+    Direct,
+}
+
+/// Interior vertices from which the map is solved iteratively. Below, the LU is faster and
+/// its memory small: with 22k unknowns (a hole of radius 35 edges in a bumpy lattice) the map
+/// takes 0.69 G instructions by LU against 1.27 G by GMRES. With 88k (radius 70) the LU is
+/// still 25–40 % faster in wall time but holds about 300 MB, of which GMRES and its factor of
+/// the symmetric system need a fraction: the fill's peak RSS 809 → 719 MB, 1.68 → 1.46 GB at
+/// radius 100 (whole fill 9.5 → 9.7 s), and at radius 140 3.37 → 2.95 GB with the map 6.4 →
+/// 4.0 s (the LU's cost grows faster than the iteration's).
+const ITERATIVE_MIN_UNKNOWNS: usize = 50_000;
+
+/// The map, with the interior system solved as `solve` says.
+fn mean_value_map(positions: &[Vec3], topo: &Topology, outer: &[u32], solve: InteriorSolve) -> Result<(Vec<[f64; 2]>, ParamStats), ParamError> {
     let n = topo.vertex_count();
     let loop_ = validate_loop(topo, outer)?;
     let b = loop_.len();
@@ -205,29 +237,100 @@ pub fn mean_value_unit_square_with_stats(
             wsum[r] += 1.0;
         }
     }
+    let mut iterations = None;
     if m > 0 {
-        let mut trip = Vec::with_capacity(ent.len() + m);
-        let mut rhs = vec![0.0; 2 * m];
-        for r in 0..m {
-            trip.push((r, r, 1.0));
-        }
-        for &(r, nb, w) in &ent {
-            let w = w / wsum[r as usize];
-            let c = row_of[nb as usize];
-            if c == u32::MAX {
-                let t = uv[nb as usize];
-                rhs[r as usize] += w * t[0];
-                rhs[m + r as usize] += w * t[1];
-            } else {
-                trip.push((r as usize, c as usize, -w));
+        let iterative = match solve {
+            InteriorSolve::BySize => m >= ITERATIVE_MIN_UNKNOWNS,
+            #[cfg(test)]
+            InteriorSolve::Iterative => true,
+            #[cfg(test)]
+            InteriorSolve::Direct => false,
+        };
+        let solved = if iterative { solve_iteratively(&ent, &wsum, &row_of, &uv, m)? } else { None };
+        let x = match solved {
+            Some((x, steps)) => {
+                iterations = Some(steps);
+                x
             }
-        }
-        let x = lu_solve(m, &trip, &rhs, 2)?;
+            None => {
+                let mut trip = Vec::with_capacity(ent.len() + m);
+                let mut rhs = vec![0.0; 2 * m];
+                for r in 0..m {
+                    trip.push((r, r, 1.0));
+                }
+                for &(r, nb, w) in &ent {
+                    let w = w / wsum[r as usize];
+                    let c = row_of[nb as usize];
+                    if c == u32::MAX {
+                        let t = uv[nb as usize];
+                        rhs[r as usize] += w * t[0];
+                        rhs[m + r as usize] += w * t[1];
+                    } else {
+                        trip.push((r as usize, c as usize, -w));
+                    }
+                }
+                lu_solve(m, &trip, &rhs, 2)?
+            }
+        };
         for (r, &v) in free.iter().enumerate() {
             uv[v as usize] = [x[r].clamp(0.0, 1.0), x[m + r].clamp(0.0, 1.0)];
         }
     }
-    Ok((uv, ParamStats { corners, guarded }))
+    Ok((uv, ParamStats { corners, guarded, iterations }))
+}
+
+/// Relative residual at which the iterative solve stops (the LU's own is about 1e-15).
+const GMRES_TOL: f64 = 1e-14;
+/// Arnoldi steps per restart, and in all per coordinate (public cases and 88k-vertex domains
+/// take 21–23).
+const GMRES_RESTART: usize = 40;
+const GMRES_MAX_STEPS: usize = 400;
+
+/// The interior system with each row scaled by its weight sum, `wsumᵢ·xᵢ − Σ ω̃ᵢⱼ·xⱼ =
+/// Σ_boundary ω̃ᵢⱼ·tⱼ` (`ω̃` the unnormalized mean-value weights of `ent`), by GMRES
+/// preconditioned with the Dirichlet Laplacian of the symmetrized weights `(ω̃ᵢⱼ + ω̃ⱼᵢ)/2`:
+/// symmetric positive definite (positive weights, the outer loop fixed) and equal to the
+/// system where the weights are symmetric. u in `x[..m]`, v in `x[m..]`; `None` when the
+/// preconditioner cannot be factored or a coordinate does not converge.
+fn solve_iteratively(
+    ent: &[(u32, u32, f64)],
+    wsum: &[f64],
+    row_of: &[u32],
+    uv: &[[f64; 2]],
+    m: usize,
+) -> Result<Option<(Vec<f64>, [usize; 2])>, ParamError> {
+    let mut trip = Vec::with_capacity(ent.len() + m);
+    let mut sym = Assembly::new(m, true);
+    let mut rhs = vec![0.0; 2 * m];
+    for (r, &w) in wsum.iter().enumerate() {
+        trip.push((r, r, w));
+    }
+    for &(r, nb, w) in ent {
+        let (r, c) = (r as usize, row_of[nb as usize]);
+        if c == u32::MAX {
+            let t = uv[nb as usize];
+            rhs[r] += w * t[0];
+            rhs[m + r] += w * t[1];
+            sym.add(r, r, w);
+        } else {
+            let c = c as usize;
+            trip.push((r, c, -w));
+            // (r, c) or (c, r), whichever is below the diagonal, gets −w/2 from each side
+            sym.add(r, c, -0.5 * w);
+            sym.add(c, r, -0.5 * w);
+            sym.add(r, r, 0.5 * w);
+            sym.add(c, c, 0.5 * w);
+        }
+    }
+    let a = SparseMatrix::new(m, &trip)?;
+    drop(trip);
+    let Ok(pre) = SpdSolver::factor(sym) else {
+        return Ok(None);
+    };
+    match gmres_solve_columns(&a, &pre, &rhs, 2, GMRES_TOL, GMRES_RESTART, GMRES_MAX_STEPS) {
+        Ok(Some((x, steps))) => Ok(Some((x, [steps[0], steps[1]]))),
+        Ok(None) | Err(_) => Ok(None),
+    }
 }
 
 /// Checks `outer` and returns it oriented along the boundary half-edges (surface on the left).
@@ -295,4 +398,42 @@ pub fn uv_triangle_orientations(uv: &[[f64; 2]], faces: &[[u32; 3]]) -> (usize, 
 pub fn flipped_triangles(uv: &[[f64; 2]], faces: &[[u32; 3]]) -> usize {
     let (f, d) = uv_triangle_orientations(uv, faces);
     f + d
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generate::square_grid;
+
+    /// The iterative solve reaches the LU's map (to 1e-11 in the unit square) on a bumpy,
+    /// irregular disk whose mean-value weights are far from symmetric, in a few dozen steps.
+    #[test]
+    fn iterative_solve_agrees_with_the_lu() {
+        let mut m = square_grid(30, 30, 1.0);
+        for p in &mut m.positions {
+            let (x, y) = (p.x, p.y);
+            p.x += 0.3 * (1.7 * y).sin();
+            p.y += 0.3 * (1.3 * x).cos();
+            p.z = 2.0 * (0.4 * x).sin() * (0.5 * y).cos() + 0.05 * x * x;
+        }
+        let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
+        let h0 = (0..topo.half_edge_count() as u32).find(|&h| topo.is_boundary_he(h)).unwrap();
+        let mut outer = vec![topo.from(h0)];
+        let mut h = topo.next_boundary(h0);
+        while h != h0 {
+            outer.push(topo.from(h));
+            h = topo.next_boundary(h);
+        }
+        let (it, stats) = mean_value_map(&m.positions, &topo, &outer, InteriorSolve::Iterative).unwrap();
+        let (lu, direct) = mean_value_map(&m.positions, &topo, &outer, InteriorSolve::Direct).unwrap();
+        let steps = stats.iterations.expect("the iterative solve converged");
+        assert!(steps.iter().all(|&k| (1..=GMRES_MAX_STEPS).contains(&k)), "{steps:?}");
+        assert_eq!(direct.iterations, None);
+        let worst = it.iter().zip(&lu).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
+        assert!(worst < 1e-11, "iterative and LU maps differ by {worst:e}");
+        assert_eq!(uv_triangle_orientations(&it, &m.faces), (0, 0), "the iterative map flips or degenerates a triangle");
+        // small systems take the LU
+        let (_, auto) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap();
+        assert_eq!(auto.iterations, None);
+    }
 }

@@ -334,6 +334,194 @@ pub fn lu_solve(n: usize, triplets: &[(usize, usize, f64)], rhs: &[f64], k: usiz
     LuSolver::new(n, triplets)?.solve_columns(rhs, k)
 }
 
+/// A general square sparse matrix for products (the operator of [`gmres_solve_columns`]).
+pub struct SparseMatrix {
+    a: SparseColMat<usize, f64>,
+}
+
+impl SparseMatrix {
+    /// The `n × n` matrix of `triplets` (duplicates summed, indices and values checked).
+    pub fn new(n: usize, triplets: &[(usize, usize, f64)]) -> Result<Self, SolveError> {
+        Ok(SparseMatrix {
+            a: build_matrix(n, triplets, false)?,
+        })
+    }
+
+    pub fn dim(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// `out = A·x`.
+    fn mul(&self, x: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        let (ptr, rows, vals) = (self.a.symbolic().col_ptr(), self.a.symbolic().row_idx(), self.a.val());
+        for (c, &xc) in x.iter().enumerate() {
+            for k in ptr[c]..ptr[c + 1] {
+                out[rows[k]] += vals[k] * xc;
+            }
+        }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// One right-hand side's state in [`gmres_solve_columns`]: the current solution and, within a
+/// restart cycle, the Arnoldi basis, the rotated Hessenberg matrix and the residual estimates.
+struct GmresColumn {
+    x: Vec<f64>,
+    target: f64,
+    v: Vec<Vec<f64>>,
+    h: Vec<Vec<f64>>,
+    cs: Vec<f64>,
+    sn: Vec<f64>,
+    g: Vec<f64>,
+    /// Arnoldi steps taken in this cycle; the cycle is over when `open` is false.
+    cols: usize,
+    open: bool,
+    steps: usize,
+    converged: bool,
+}
+
+/// Solves `A·X = B` for `k` column-major right-hand sides by restarted GMRES (Saad & Schultz
+/// 1986), right-preconditioned with the Cholesky factor of an SPD approximation `m` of `A`, so
+/// that the residual minimized is the true one, `|b − A·x|`. A column stops when its residual
+/// is at most `tol·|b|`; `None` when one does not get there in `max_iter` Arnoldi steps. The
+/// columns advance in lockstep so that each step's preconditioner solves are one multi-column
+/// solve. Sequential and in a fixed order: the result does not depend on the thread count.
+pub fn gmres_solve_columns(
+    a: &SparseMatrix,
+    m: &SpdSolver,
+    b: &[f64],
+    k: usize,
+    tol: f64,
+    restart: usize,
+    max_iter: usize,
+) -> Result<Option<(Vec<f64>, Vec<usize>)>, SolveError> {
+    let n = a.dim();
+    check_rhs(b, n * k)?;
+    if m.dim() != n {
+        return Err(SolveError::RhsSize { expected: n, got: m.dim() });
+    }
+    let restart = restart.max(1);
+    let mut cols: Vec<GmresColumn> = (0..k)
+        .map(|c| {
+            let bc = &b[c * n..(c + 1) * n];
+            GmresColumn {
+                x: vec![0.0; n],
+                target: tol * dot(bc, bc).sqrt(),
+                v: Vec::new(),
+                h: vec![vec![0.0; restart]; restart + 1],
+                cs: vec![0.0; restart],
+                sn: vec![0.0; restart],
+                g: vec![0.0; restart + 1],
+                cols: 0,
+                open: false,
+                steps: 0,
+                converged: false,
+            }
+        })
+        .collect();
+    let mut r = vec![0.0; n];
+    let mut w = vec![0.0; n];
+    loop {
+        // true residuals; a cycle starts for every column that is not there yet
+        for (c, col) in cols.iter_mut().enumerate().filter(|(_, col)| !col.converged) {
+            a.mul(&col.x, &mut r);
+            for (ri, bi) in r.iter_mut().zip(&b[c * n..(c + 1) * n]) {
+                *ri = bi - *ri;
+            }
+            let beta = dot(&r, &r).sqrt();
+            if !beta.is_finite() {
+                return Err(SolveError::NonFiniteSolution);
+            }
+            if beta <= col.target {
+                col.converged = true;
+                continue;
+            }
+            if col.steps >= max_iter {
+                return Ok(None);
+            }
+            col.v = vec![r.iter().map(|ri| ri / beta).collect()];
+            col.g.fill(0.0);
+            col.g[0] = beta;
+            col.cols = 0;
+            col.open = true;
+        }
+        if cols.iter().all(|c| c.converged) {
+            let steps = cols.iter().map(|c| c.steps).collect();
+            return Ok(Some((cols.into_iter().flat_map(|c| c.x).collect(), steps)));
+        }
+        // Arnoldi on A·M⁻¹ (modified Gram–Schmidt, Givens rotations), the open columns together
+        while cols.iter().any(|c| c.open) {
+            let open: Vec<usize> = (0..k).filter(|&c| cols[c].open).collect();
+            let stacked: Vec<f64> = open.iter().flat_map(|&c| cols[c].v[cols[c].cols].iter().copied()).collect();
+            let z = m.solve_columns(&stacked, open.len())?;
+            for (zi, &c) in open.iter().enumerate() {
+                let col = &mut cols[c];
+                let j = col.cols;
+                a.mul(&z[zi * n..(zi + 1) * n], &mut w);
+                for (i, vi) in col.v.iter().enumerate() {
+                    let hij = dot(&w, vi);
+                    col.h[i][j] = hij;
+                    for (wk, vk) in w.iter_mut().zip(vi) {
+                        *wk -= hij * vk;
+                    }
+                }
+                let hnext = dot(&w, &w).sqrt();
+                col.h[j + 1][j] = hnext;
+                for i in 0..j {
+                    let t = col.cs[i] * col.h[i][j] + col.sn[i] * col.h[i + 1][j];
+                    col.h[i + 1][j] = -col.sn[i] * col.h[i][j] + col.cs[i] * col.h[i + 1][j];
+                    col.h[i][j] = t;
+                }
+                let d = col.h[j][j].hypot(col.h[j + 1][j]);
+                if d == 0.0 || !d.is_finite() {
+                    return Err(SolveError::NonFiniteSolution);
+                }
+                col.cs[j] = col.h[j][j] / d;
+                col.sn[j] = col.h[j + 1][j] / d;
+                col.h[j][j] = d;
+                col.h[j + 1][j] = 0.0;
+                col.g[j + 1] = -col.sn[j] * col.g[j];
+                col.g[j] *= col.cs[j];
+                col.cols = j + 1;
+                col.steps += 1;
+                if col.g[j + 1].abs() <= col.target || hnext == 0.0 || col.steps >= max_iter || col.cols == restart {
+                    col.open = false;
+                } else {
+                    col.v.push(w.iter().map(|wk| wk / hnext).collect());
+                }
+            }
+        }
+        // the cycle's correction, x += M⁻¹·(V·y) with y = H⁻¹·g (upper triangular)
+        let active: Vec<usize> = (0..k).filter(|&c| !cols[c].converged).collect();
+        let mut stacked = vec![0.0; n * active.len()];
+        for (ai, &c) in active.iter().enumerate() {
+            let col = &cols[c];
+            let mut y = vec![0.0f64; col.cols];
+            for i in (0..col.cols).rev() {
+                let s: f64 = (i + 1..col.cols).map(|q| col.h[i][q] * y[q]).sum();
+                y[i] = (col.g[i] - s) / col.h[i][i];
+            }
+            let out = &mut stacked[ai * n..(ai + 1) * n];
+            for (vi, &yi) in col.v.iter().zip(&y) {
+                for (o, vk) in out.iter_mut().zip(vi) {
+                    *o += yi * vk;
+                }
+            }
+        }
+        let dx = m.solve_columns(&stacked, active.len())?;
+        for (ai, &c) in active.iter().enumerate() {
+            for (xi, di) in cols[c].x.iter_mut().zip(&dx[ai * n..(ai + 1) * n]) {
+                *xi += di;
+            }
+            cols[c].v = Vec::new();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -427,6 +615,44 @@ mod tests {
         a.add(9, 0, 1.0);
         a.add(0, 0, f64::INFINITY);
         assert_eq!(SpdSolver::factor(a).unwrap_err(), SolveError::IndexOutOfRange { row: 9, col: 0, n: 4 });
+    }
+
+    /// GMRES preconditioned with the symmetric part's Cholesky factor solves a non-symmetric,
+    /// diagonally dominant system (two right-hand sides) to the LU's answer; with too few steps
+    /// allowed it says so instead of returning an unconverged answer.
+    #[test]
+    fn gmres_matches_the_lu_on_a_non_symmetric_system() {
+        let n = 200;
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut trip = Vec::new();
+        let mut sym = Assembly::new(n, true);
+        for i in 0..n {
+            let mut off = 0.0;
+            for d in [1usize, 2, 7] {
+                let j = (i + d) % n;
+                let (wij, wji) = (0.2 + rnd(), 0.2 + rnd());
+                trip.push((i, j, -wij));
+                trip.push((j, i, -wji));
+                sym.add(i, j, -0.5 * (wij + wji));
+                sym.add(j, i, -0.5 * (wij + wji));
+                off += wij;
+            }
+            trip.push((i, i, 3.0 + 2.0 * off));
+            sym.add(i, i, 3.0 + 2.0 * off);
+        }
+        let b: Vec<f64> = (0..2 * n).map(|_| rnd() - 0.5).collect();
+        let a = SparseMatrix::new(n, &trip).unwrap();
+        let pre = SpdSolver::factor(sym).unwrap();
+        let (x, steps) = gmres_solve_columns(&a, &pre, &b, 2, 1e-14, 10, 200).unwrap().expect("converges");
+        let lu = lu_solve(n, &trip, &b, 2).unwrap();
+        let worst = x.iter().zip(&lu).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-12, "GMRES and LU differ by {worst:e} after {steps:?} steps");
+        assert!(steps.iter().all(|&k| k > 1), "{steps:?}");
+        assert_eq!(gmres_solve_columns(&a, &pre, &b, 2, 1e-14, 10, 1).unwrap(), None);
     }
 
     #[test]
