@@ -206,14 +206,7 @@ fn free_indices(free: &[bool]) -> (Vec<u32>, usize) {
 /// Adds the energy term `w·|Σ_j row_j·x_j|²` to the normal equations over the free vertices
 /// (lower triangle of `matrix`, right-hand side `rhs`): the fixed vertices'
 /// part of the row moves to the right-hand side.
-fn push_energy_row(
-    row: &[(u32, f64)],
-    w: f64,
-    positions: &[Vec3],
-    free_index: &[u32],
-    matrix: &mut Assembly,
-    rhs: &mut [Vec3],
-) {
+fn push_energy_row(row: &[(u32, f64)], w: f64, positions: &[Vec3], free_index: &[u32], matrix: &mut Assembly, rhs: &mut [Vec3]) {
     let mut fixed = Vec3::zeros();
     for &(j, c) in row {
         if free_index[j as usize] == u32::MAX {
@@ -236,12 +229,7 @@ fn push_energy_row(
 }
 
 /// Solves the normal equations and writes the free vertices' positions.
-fn solve_free(
-    positions: &mut [Vec3],
-    free_index: &[u32],
-    matrix: Assembly,
-    rhs: &[Vec3],
-) -> Result<(), FairError> {
+fn solve_free(positions: &mut [Vec3], free_index: &[u32], matrix: Assembly, rhs: &[Vec3]) -> Result<(), FairError> {
     let solver = SpdSolver::factor(matrix).map_err(|e| FairError::Solve(e.to_string()))?;
     let x = solver.solve(rhs).map_err(|e| FairError::Solve(e.to_string()))?;
     for (p, &fi) in positions.iter_mut().zip(free_index) {

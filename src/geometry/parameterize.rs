@@ -19,7 +19,7 @@
 use crate::mesh::Vec3;
 use crate::mesh::topology::Topology;
 
-use super::sparse::{Assembly, SolveError, SparseMatrix, SpdSolver, gmres_solve_columns, lu_solve};
+use super::sparse::{Assembly, GmresSolution, SolveError, SparseMatrix, SpdSolver, gmres_solve_columns, lu_solve};
 
 /// Largest `tan(θ/2)` used (θ → π at a nearly flat corner); larger values are clamped.
 const TAN_HALF_MAX: f64 = 1e6;
@@ -101,7 +101,12 @@ enum InteriorSolve {
 const ITERATIVE_MIN_UNKNOWNS: usize = 50_000;
 
 /// The map, with the interior system solved as `solve` says.
-fn mean_value_map(positions: &[Vec3], topo: &Topology, outer: &[u32], solve: InteriorSolve) -> Result<(Vec<[f64; 2]>, ParamStats), ParamError> {
+fn mean_value_map(
+    positions: &[Vec3],
+    topo: &Topology,
+    outer: &[u32],
+    solve: InteriorSolve,
+) -> Result<(Vec<[f64; 2]>, ParamStats), ParamError> {
     let n = topo.vertex_count();
     let loop_ = validate_loop(topo, outer)?;
     let b = loop_.len();
@@ -246,7 +251,11 @@ fn mean_value_map(positions: &[Vec3], topo: &Topology, outer: &[u32], solve: Int
             #[cfg(test)]
             InteriorSolve::Direct => false,
         };
-        let solved = if iterative { solve_iteratively(&ent, &wsum, &row_of, &uv, m)? } else { None };
+        let solved = if iterative {
+            solve_iteratively(&ent, &wsum, &row_of, &uv, m)?
+        } else {
+            None
+        };
         let x = match solved {
             Some((x, steps)) => {
                 iterations = Some(steps);
@@ -276,8 +285,18 @@ fn mean_value_map(positions: &[Vec3], topo: &Topology, outer: &[u32], solve: Int
             uv[v as usize] = [x[r].clamp(0.0, 1.0), x[m + r].clamp(0.0, 1.0)];
         }
     }
-    Ok((uv, ParamStats { corners, guarded, iterations }))
+    Ok((
+        uv,
+        ParamStats {
+            corners,
+            guarded,
+            iterations,
+        },
+    ))
 }
+
+/// GMRES steps of the u and v solves.
+type GmresSteps = [usize; 2];
 
 /// Relative residual at which the iterative solve stops (the LU's own is about 1e-15).
 const GMRES_TOL: f64 = 1e-14;
@@ -298,7 +317,7 @@ fn solve_iteratively(
     row_of: &[u32],
     uv: &[[f64; 2]],
     m: usize,
-) -> Result<Option<(Vec<f64>, [usize; 2])>, ParamError> {
+) -> Result<Option<(Vec<f64>, GmresSteps)>, ParamError> {
     let mut trip = Vec::with_capacity(ent.len() + m);
     let mut sym = Assembly::new(m, true);
     let mut rhs = vec![0.0; 2 * m];
@@ -328,7 +347,7 @@ fn solve_iteratively(
         return Ok(None);
     };
     match gmres_solve_columns(&a, &pre, &rhs, 2, GMRES_TOL, GMRES_RESTART, GMRES_MAX_STEPS) {
-        Ok(Some((x, steps))) => Ok(Some((x, [steps[0], steps[1]]))),
+        Ok(Some(GmresSolution { x, steps })) => Ok(Some((x, [steps[0], steps[1]]))),
         Ok(None) | Err(_) => Ok(None),
     }
 }
@@ -429,9 +448,17 @@ mod tests {
         let steps = stats.iterations.expect("the iterative solve converged");
         assert!(steps.iter().all(|&k| (1..=GMRES_MAX_STEPS).contains(&k)), "{steps:?}");
         assert_eq!(direct.iterations, None);
-        let worst = it.iter().zip(&lu).map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs())).fold(0.0, f64::max);
+        let worst = it
+            .iter()
+            .zip(&lu)
+            .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+            .fold(0.0, f64::max);
         assert!(worst < 1e-11, "iterative and LU maps differ by {worst:e}");
-        assert_eq!(uv_triangle_orientations(&it, &m.faces), (0, 0), "the iterative map flips or degenerates a triangle");
+        assert_eq!(
+            uv_triangle_orientations(&it, &m.faces),
+            (0, 0),
+            "the iterative map flips or degenerates a triangle"
+        );
         // small systems take the LU
         let (_, auto) = mean_value_unit_square_with_stats(&m.positions, &topo, &outer).unwrap();
         assert_eq!(auto.iterations, None);

@@ -77,7 +77,7 @@ pub struct Assembly {
     columns: Vec<Vec<(u32, f64)>>,
     /// Row → position maps of the columns longer than [`Assembly::SCAN`] (a high-valence
     /// vertex, the pole of a UV sphere), which a linear search would make quadratic.
-    index: Vec<Option<Box<std::collections::HashMap<u32, u32>>>>,
+    index: std::collections::HashMap<usize, std::collections::HashMap<u32, u32>>,
     /// The first invalid contribution, reported when the matrix is built.
     error: Option<SolveError>,
 }
@@ -91,7 +91,7 @@ impl Assembly {
             n,
             lower_only,
             columns: vec![Vec::new(); n],
-            index: Vec::new(),
+            index: std::collections::HashMap::new(),
             error: None,
         }
     }
@@ -118,12 +118,10 @@ impl Assembly {
         let at = if column.len() <= Assembly::SCAN {
             column.iter().position(|e| e.0 == r)
         } else {
-            if self.index.is_empty() {
-                self.index.resize_with(self.n, || None);
-            }
-            let map = self.index[col].get_or_insert_with(|| {
-                Box::new(column.iter().enumerate().map(|(i, e)| (e.0, i as u32)).collect())
-            });
+            let map = self
+                .index
+                .entry(col)
+                .or_insert_with(|| column.iter().enumerate().map(|(i, e)| (e.0, i as u32)).collect());
             let at = map.get(&r).map(|&i| i as usize);
             if at.is_none() {
                 map.insert(r, column.len() as u32);
@@ -367,6 +365,14 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// What [`gmres_solve_columns`] found: the solutions (column-major) and each column's number
+/// of Arnoldi steps.
+#[derive(Debug, PartialEq)]
+pub struct GmresSolution {
+    pub x: Vec<f64>,
+    pub steps: Vec<usize>,
+}
+
 /// One right-hand side's state in [`gmres_solve_columns`]: the current solution and, within a
 /// restart cycle, the Arnoldi basis, the rotated Hessenberg matrix and the residual estimates.
 struct GmresColumn {
@@ -398,7 +404,7 @@ pub fn gmres_solve_columns(
     tol: f64,
     restart: usize,
     max_iter: usize,
-) -> Result<Option<(Vec<f64>, Vec<usize>)>, SolveError> {
+) -> Result<Option<GmresSolution>, SolveError> {
     let n = a.dim();
     check_rhs(b, n * k)?;
     if m.dim() != n {
@@ -451,7 +457,10 @@ pub fn gmres_solve_columns(
         }
         if cols.iter().all(|c| c.converged) {
             let steps = cols.iter().map(|c| c.steps).collect();
-            return Ok(Some((cols.into_iter().flat_map(|c| c.x).collect(), steps)));
+            return Ok(Some(GmresSolution {
+                x: cols.into_iter().flat_map(|c| c.x).collect(),
+                steps,
+            }));
         }
         // Arnoldi on A·M⁻¹ (modified Gram–Schmidt, Givens rotations), the open columns together
         while cols.iter().any(|c| c.open) {
@@ -614,7 +623,10 @@ mod tests {
         let mut a = Assembly::new(4, true);
         a.add(9, 0, 1.0);
         a.add(0, 0, f64::INFINITY);
-        assert_eq!(SpdSolver::factor(a).unwrap_err(), SolveError::IndexOutOfRange { row: 9, col: 0, n: 4 });
+        assert_eq!(
+            SpdSolver::factor(a).unwrap_err(),
+            SolveError::IndexOutOfRange { row: 9, col: 0, n: 4 }
+        );
     }
 
     /// GMRES preconditioned with the symmetric part's Cholesky factor solves a non-symmetric,
@@ -647,7 +659,7 @@ mod tests {
         let b: Vec<f64> = (0..2 * n).map(|_| rnd() - 0.5).collect();
         let a = SparseMatrix::new(n, &trip).unwrap();
         let pre = SpdSolver::factor(sym).unwrap();
-        let (x, steps) = gmres_solve_columns(&a, &pre, &b, 2, 1e-14, 10, 200).unwrap().expect("converges");
+        let GmresSolution { x, steps } = gmres_solve_columns(&a, &pre, &b, 2, 1e-14, 10, 200).unwrap().expect("converges");
         let lu = lu_solve(n, &trip, &b, 2).unwrap();
         let worst = x.iter().zip(&lu).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
         assert!(worst < 1e-12, "GMRES and LU differ by {worst:e} after {steps:?} steps");
