@@ -262,6 +262,9 @@ fn stage_exponents(rows: &[Row], stages: &[&str], size: impl Fn(&Row) -> Option<
 
 fn main() {
     let args = parse_args();
+    // As the CLI and the service run (src/main.rs): faer's own threads only contend with the
+    // pipeline's rayon work, and GMRES's many two-column solves lose most to thread hand-offs.
+    faer::set_global_parallelism(faer::Par::Seq);
     let t_start = Instant::now();
     let left = |t: &Instant| args.budget - t.elapsed().as_secs_f64();
     println!(

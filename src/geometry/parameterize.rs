@@ -6,7 +6,8 @@
 //! at `i` on either side of edge `ij`, `rᵢⱼ = |vᵢ − vⱼ|`). The weights are positive, so by
 //! Tutte/Floater the map is a bijection onto the (convex) square for a disk: no flipped
 //! triangle. The non-symmetric system is solved by one sparse LU solve (u and v together), or,
-//! past [`ITERATIVE_MIN_UNKNOWNS`] interior vertices, by GMRES preconditioned with the
+//! past [`ITERATIVE_MIN_UNKNOWNS`] interior vertices with faer running sequentially (as the
+//! CLI and the service set it), by GMRES preconditioned with the
 //! Cholesky factor of its symmetrized weights (about 22 steps to a residual of 1e-14; the LU
 //! again if that does not converge): faer's LU factors of a large domain's system were a relief
 //! fill's largest allocation (about 300 MB of a 70-edge hole's 1 GB heap peak).
@@ -245,7 +246,11 @@ fn mean_value_map(
     let mut iterations = None;
     if m > 0 {
         let iterative = match solve {
-            InteriorSolve::BySize => m >= ITERATIVE_MIN_UNKNOWNS,
+            // GMRES's many two-column solves run on faer's global parallelism, and with faer's
+            // own threads they lose most to hand-offs (a 203k-vertex domain's map 1.5 s
+            // sequential, 13.5 s with faer on rayon): the CLI and the service run faer
+            // sequentially; a library caller that does not keeps the LU.
+            InteriorSolve::BySize => m >= ITERATIVE_MIN_UNKNOWNS && faer::get_global_parallelism() == faer::Par::Seq,
             #[cfg(test)]
             InteriorSolve::Iterative => true,
             #[cfg(test)]
