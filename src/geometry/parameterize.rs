@@ -10,7 +10,7 @@
 //! CLI and the service set it), by GMRES preconditioned with the
 //! Cholesky factor of its symmetrized weights (about 22 steps to a residual of 1e-14; the LU
 //! again if that does not converge): faer's LU factors of a large domain's system were a relief
-//! fill's largest allocation (about 300 MB of a 70-edge hole's 1 GB heap peak).
+//! fill's largest allocation (about 300 MB of the 1 GB heap peak of a hole 70 edges in radius).
 //!
 //! Limitation (inherent to fixed convex boundaries): a face whose three vertices all lie on
 //! the outer loop *on the same side of the square* (an "ear" between two boundary edges)
@@ -58,7 +58,8 @@ pub struct ParamStats {
     /// fell back to uniform weights, plus skipped zero-length edge contributions.
     pub guarded: usize,
     /// GMRES steps of the two solves (u, v); `None` when the system went to the sparse LU
-    /// (below [`ITERATIVE_MIN_UNKNOWNS`], or when GMRES did not converge).
+    /// (below [`ITERATIVE_MIN_UNKNOWNS`], with faer running in parallel, or when GMRES did not
+    /// converge).
     pub iterations: Option<[usize; 2]>,
 }
 
@@ -84,7 +85,7 @@ pub fn mean_value_unit_square_with_stats(
 /// How the interior system is solved.
 #[derive(Clone, Copy, PartialEq)]
 enum InteriorSolve {
-    /// The LU up to [`ITERATIVE_MIN_UNKNOWNS`], GMRES past it.
+    /// The LU below [`ITERATIVE_MIN_UNKNOWNS`], GMRES from there when faer is sequential.
     BySize,
     #[cfg(test)]
     Iterative,
@@ -95,7 +96,7 @@ enum InteriorSolve {
 /// Interior vertices from which the map is solved iteratively. Below, the LU is faster and
 /// its memory small: with 22k unknowns (a hole of radius 35 edges in a bumpy lattice) the map
 /// takes 0.69 G instructions by LU against 1.27 G by GMRES. With 88k (radius 70) the LU is
-/// still 25–40 % faster in wall time but holds about 300 MB, of which GMRES and its factor of
+/// still faster (0.6–0.8 s against 0.9–1.4 s on this VM) but holds about 300 MB, of which GMRES and its factor of
 /// the symmetric system need a fraction: the fill's peak RSS 809 → 719 MB, 1.68 → 1.46 GB at
 /// radius 100 (whole fill 9.5 → 9.7 s), and at radius 140 3.37 → 2.95 GB with the map 6.4 →
 /// 4.0 s (the LU's cost grows faster than the iteration's).
