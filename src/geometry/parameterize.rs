@@ -442,13 +442,7 @@ mod tests {
             p.z = 2.0 * (0.4 * x).sin() * (0.5 * y).cos() + 0.05 * x * x;
         }
         let topo = Topology::build(m.positions.len(), &m.faces).unwrap();
-        let h0 = (0..topo.half_edge_count() as u32).find(|&h| topo.is_boundary_he(h)).unwrap();
-        let mut outer = vec![topo.from(h0)];
-        let mut h = topo.next_boundary(h0);
-        while h != h0 {
-            outer.push(topo.from(h));
-            h = topo.next_boundary(h);
-        }
+        let outer = crate::mesh::holes::boundary_loops(&m, &topo).remove(0).vertices;
         let (it, stats) = mean_value_map(&m.positions, &topo, &outer, InteriorSolve::Iterative).unwrap();
         let (lu, direct) = mean_value_map(&m.positions, &topo, &outer, InteriorSolve::Direct).unwrap();
         let steps = stats.iterations.expect("the iterative solve converged");
