@@ -1,7 +1,8 @@
 //! Thin, typed wrappers over faer 0.24's sparse solvers: [`SpdSolver`] (sparse Cholesky,
 //! `LLᵀ`) for the symmetric positive definite Dirichlet systems of DESIGN §2.8 and §2.4.3, and
 //! [`lu_solve`] (sparse LU with partial pivoting) for the non-symmetric mean-value system of
-//! DESIGN §2.6.
+//! DESIGN §2.6, with [`gmres_solve_columns`] (preconditioned by an [`SpdSolver`]) for that
+//! system on large domains.
 //!
 //! Matrices are given as `(row, col, value)` triplets, or added entry by entry to an
 //! [`Assembly`]; duplicates are summed (faer's `try_new_from_triplets` semantics), so
@@ -96,6 +97,15 @@ impl Assembly {
         }
     }
 
+    /// The assembly of `triplets`, in their order.
+    pub fn from_triplets(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Self {
+        let mut a = Assembly::new(n, lower_only);
+        for &(row, col, val) in triplets {
+            a.add(row, col, val);
+        }
+        a
+    }
+
     /// Adds `val` to entry `(row, col)`. An index outside the matrix or a non-finite value is
     /// recorded (the first one is the error of [`Assembly::into_matrix`]) and skipped.
     pub fn add(&mut self, row: usize, col: usize, val: f64) {
@@ -164,11 +174,7 @@ impl Assembly {
 /// Checks triplets against `n` and builds the faer matrix (duplicates summed, in input order;
 /// see [`Assembly`]). With `lower_only`, entries strictly above the diagonal are dropped.
 fn build_matrix(n: usize, triplets: &[(usize, usize, f64)], lower_only: bool) -> Result<SparseColMat<usize, f64>, SolveError> {
-    let mut a = Assembly::new(n, lower_only);
-    for &(row, col, val) in triplets {
-        a.add(row, col, val);
-    }
-    a.into_matrix(false)
+    Assembly::from_triplets(n, triplets, lower_only).into_matrix(false)
 }
 
 fn check_rhs(rhs: &[f64], expected: usize) -> Result<(), SolveError> {
@@ -219,11 +225,7 @@ impl SpdSolver {
     /// triangle (`row ≥ col`) may be given: entries strictly above the diagonal are ignored
     /// (so an upper-only assembly would be wrong). Indices and values are validated.
     pub fn new(n: usize, triplets: &[(usize, usize, f64)]) -> Result<Self, SolveError> {
-        let mut a = Assembly::new(n, true);
-        for &(row, col, val) in triplets {
-            a.add(row, col, val);
-        }
-        Self::factor(a)
+        Self::factor(Assembly::from_triplets(n, triplets, true))
     }
 
     /// Factors the symmetric matrix of an [`Assembly`] (its lower triangle; an assembly made
